@@ -309,13 +309,14 @@ impl Renderer {
         }
         self.make_current()?;
         let rect = self.rect();
-        let model = data.model_arc().clone();
+        let model = data.model().as_ptr();
         // SAFETY: the context is current; model, data, option, camera and scene are valid
-        // and the scene was made for this model (checked above).
+        // and the scene was made for this model (checked above). mjv_updateScene takes the
+        // model as const and only reads it.
         unsafe {
             guard::check(
                 sys::d3rq_update_scene(
-                    model.raw(),
+                    model,
                     data.as_mut_ptr(),
                     self.option.as_ref(),
                     &mut cam,
