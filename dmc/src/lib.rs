@@ -6,4 +6,20 @@
 //! legacy generator, so `reset(seed)` reproduces `suite.load(..., task_kwargs={'random': seed})`.
 #![warn(missing_docs)]
 
+pub mod domains;
+pub mod env;
+pub mod error;
+pub mod models;
+pub mod observation;
+pub mod physics;
+pub mod randomizers;
+pub mod rewards;
 pub mod rng;
+pub mod suite;
+pub mod task;
+
+pub use env::{ActionSpec, Env, StepType, TimeStep};
+pub use error::{Error, Result};
+pub use observation::{ObsSpec, ObsWriter};
+pub use physics::Physics;
+pub use task::{Task, TaskDef};

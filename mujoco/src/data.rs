@@ -120,10 +120,6 @@ impl Data {
         &self.model
     }
 
-    /// The shared handle to the model.
-    pub fn model_arc(&self) -> &Arc<Model> {
-        &self.model
-    }
 
     /// The model, for editing; fails if other `Data` share it.
     pub fn model_mut(&mut self) -> Result<&mut Model> {

@@ -1,0 +1,3 @@
+//! One module per DMC domain, each exporting its `TASKS`.
+
+pub mod cartpole;
