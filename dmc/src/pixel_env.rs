@@ -1,0 +1,212 @@
+//! [`PixelEnv`]: a task observed through its camera, as DrQ-v2 wraps dm_control —
+//! 84×84 RGB frames, a stack of the last 3 (channels first, oldest first, the first
+//! frame repeated at reset), action repeat 2, agent actions in [-1, 1].
+
+use std::path::Path;
+
+use mujoco::{Camera, RenderOptions, Renderer};
+
+use crate::action::ActionScale;
+use crate::env::Env;
+use crate::error::Result;
+use crate::state_env::{repeat_step, AgentStep};
+use crate::task::TaskDef;
+
+/// How a pixel environment renders and stacks.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PixelOptions {
+    /// Frame width and height (84 in DrQ-v2).
+    pub size: u32,
+    /// Frames per observation (3).
+    pub frame_stack: usize,
+    /// Control steps per agent step (2).
+    pub action_repeat: usize,
+    /// The look: dm_control's (default) or a cheaper one ([`RenderOptions::fast`]).
+    pub fast_render: bool,
+    /// The camera; `None` takes the task's (0; quadruped 2).
+    pub camera: Option<usize>,
+}
+
+impl Default for PixelOptions {
+    fn default() -> Self {
+        PixelOptions {
+            size: 84,
+            frame_stack: 3,
+            action_repeat: 2,
+            fast_render: false,
+            camera: None,
+        }
+    }
+}
+
+impl PixelOptions {
+    /// The renderer settings these options ask for.
+    pub fn render_options(&self) -> RenderOptions {
+        if self.fast_render {
+            RenderOptions::fast(self.size, self.size)
+        } else {
+            RenderOptions::new(self.size, self.size)
+        }
+    }
+}
+
+/// A task with stacked-frame pixel observations `u8[3·stack, size, size]`.
+pub struct PixelEnv {
+    env: Env,
+    renderer: Renderer,
+    camera: Camera,
+    scale: ActionScale,
+    options: PixelOptions,
+    action: Vec<f64>,
+    /// The renderer's output, RGB rows top first (HWC).
+    rgb: Vec<u8>,
+    /// The last `frame_stack` frames, channels first, in a ring; `newest` indexes it.
+    frames: Vec<Vec<u8>>,
+    newest: usize,
+    /// The stacked observation handed out, oldest frame first.
+    stacked: Vec<u8>,
+}
+
+impl PixelEnv {
+    /// The task `def` with models from `xml_dir`. Creates a GL context: make the env on
+    /// the thread that will step it (or move it there before the first step).
+    pub fn new(def: &'static TaskDef, xml_dir: &Path, options: PixelOptions) -> Result<PixelEnv> {
+        let env = Env::new(def, xml_dir)?;
+        let renderer = Renderer::new(env.physics().model(), options.render_options())?;
+        let camera = Camera::Fixed(options.camera.unwrap_or(def.pixel_camera));
+        let scale = ActionScale::new(env.action_spec());
+        let frame_len = options.render_options().frame_len();
+        let stack = options.frame_stack.max(1);
+        Ok(PixelEnv {
+            action: vec![0.0; scale.len()],
+            rgb: vec![0; frame_len],
+            frames: vec![vec![0; frame_len]; stack],
+            newest: 0,
+            stacked: vec![0; frame_len * stack],
+            env,
+            renderer,
+            camera,
+            scale,
+            options: PixelOptions {
+                frame_stack: stack,
+                action_repeat: options.action_repeat.max(1),
+                ..options
+            },
+        })
+    }
+
+    /// Starts an episode (see [`Env::reset`] for the seed semantics); the first frame
+    /// fills the whole stack.
+    pub fn reset(&mut self, seed: Option<u32>) -> Result<AgentStep<'_, u8>> {
+        self.env.reset(seed)?;
+        self.render_newest()?;
+        let newest = self.newest;
+        for i in 0..self.frames.len() {
+            if i != newest {
+                let (src, dst) = two(&mut self.frames, newest, i);
+                dst.copy_from_slice(src);
+            }
+        }
+        self.restack();
+        Ok(AgentStep {
+            observation: &self.stacked,
+            reward: 0.0,
+            discount: 1.0,
+            last: false,
+        })
+    }
+
+    /// One agent step with `action` in [-1, 1]: `action_repeat` control steps, then one
+    /// frame.
+    pub fn step(&mut self, action: &[f32]) -> Result<AgentStep<'_, u8>> {
+        self.scale
+            .apply(&self.env.name(), action, &mut self.action)?;
+        let (reward, discount, last) =
+            repeat_step(&mut self.env, &self.action, self.options.action_repeat)?;
+        self.newest = (self.newest + 1) % self.frames.len();
+        self.render_newest()?;
+        self.restack();
+        Ok(AgentStep {
+            observation: &self.stacked,
+            reward,
+            discount,
+            last,
+        })
+    }
+
+    /// Renders the current state into the newest slot, converting HWC to CHW.
+    fn render_newest(&mut self) -> Result<()> {
+        let data = self.env.physics_mut().data_mut();
+        self.renderer.render(data, self.camera, &mut self.rgb)?;
+        let plane = self.rgb.len() / 3;
+        let frame = &mut self.frames[self.newest];
+        for (p, px) in self.rgb.chunks_exact(3).enumerate() {
+            frame[p] = px[0];
+            frame[plane + p] = px[1];
+            frame[2 * plane + p] = px[2];
+        }
+        Ok(())
+    }
+
+    fn restack(&mut self) {
+        let n = self.frames.len();
+        let len = self.frames[0].len();
+        for k in 0..n {
+            // Oldest first: slot newest+1 (mod n) is the oldest.
+            let slot = (self.newest + 1 + k) % n;
+            self.stacked[k * len..(k + 1) * len].copy_from_slice(&self.frames[slot]);
+        }
+    }
+
+    /// The current stacked observation.
+    pub fn observation(&self) -> &[u8] {
+        &self.stacked
+    }
+
+    /// The newest frame alone, channels first `u8[3, size, size]` (what a replay stores).
+    pub fn newest_frame(&self) -> &[u8] {
+        &self.frames[self.newest]
+    }
+
+    /// The newest frame as rendered, RGB rows top first (for PNG and GIF output).
+    pub fn newest_rgb(&self) -> &[u8] {
+        &self.rgb
+    }
+
+    /// The observation shape `[3·stack, size, size]`.
+    pub fn observation_shape(&self) -> [usize; 3] {
+        let s = self.options.size as usize;
+        [3 * self.frames.len(), s, s]
+    }
+
+    /// Number of action dimensions.
+    pub fn action_len(&self) -> usize {
+        self.scale.len()
+    }
+
+    /// The options in effect.
+    pub fn options(&self) -> &PixelOptions {
+        &self.options
+    }
+
+    /// The wrapped environment.
+    pub fn env(&self) -> &Env {
+        &self.env
+    }
+
+    /// The wrapped environment, mutable.
+    pub fn env_mut(&mut self) -> &mut Env {
+        &mut self.env
+    }
+}
+
+/// Borrows element `a` shared and element `b` mutably (a != b).
+fn two(v: &mut [Vec<u8>], a: usize, b: usize) -> (&[u8], &mut [u8]) {
+    if a < b {
+        let (lo, hi) = v.split_at_mut(b);
+        (&lo[a], &mut hi[0])
+    } else {
+        let (lo, hi) = v.split_at_mut(a);
+        (&hi[0], &mut lo[b])
+    }
+}
