@@ -118,15 +118,12 @@ fn out_of_range_actions_are_clamped_by_mujoco_as_in_dm_control() {
     let mut b = Env::new(def, &xml_dir()).unwrap();
     a.reset(Some(1)).unwrap();
     b.reset(Some(1)).unwrap();
-    let ra = a.step(&[7.0]).unwrap().reward.unwrap();
-    let rb = b.step(&[1.0]).unwrap().reward.unwrap();
-    assert_eq!(
-        a.physics().data().qpos(),
-        b.physics().data().qpos(),
-        "ctrl is clamped to ctrlrange"
-    );
-    // The reward sees the raw, unclipped action (small_control), as in dm_control.
-    assert_ne!(ra, rb);
+    a.step(&[7.0]).unwrap();
+    b.step(&[1.0]).unwrap();
+    let (qa, qb) = (a.physics().data().qpos(), b.physics().data().qpos());
+    assert_eq!(qa, qb, "ctrl is clamped to ctrlrange");
+    // ctrl keeps the raw, unclipped action (rewards that use ctrl see it), as in dm_control.
+    assert_eq!(a.physics().data().ctrl(), &[7.0]);
 }
 
 #[test]
