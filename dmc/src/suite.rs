@@ -5,7 +5,10 @@ use crate::error::{Error, Result};
 use crate::task::TaskDef;
 
 /// Every domain's task table, in the order `dmc list` prints them.
-const DOMAINS: &[&[TaskDef]] = &[domains::cartpole::TASKS];
+const DOMAINS: &[&[TaskDef]] = &[
+    domains::cartpole::TASKS,
+    domains::pendulum::TASKS,
+];
 
 /// All tasks.
 pub fn all() -> impl Iterator<Item = &'static TaskDef> {

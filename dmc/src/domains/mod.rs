@@ -1,3 +1,4 @@
 //! One module per DMC domain, each exporting its `TASKS`.
 
 pub mod cartpole;
+pub mod pendulum;
