@@ -8,6 +8,7 @@ use crate::task::TaskDef;
 const DOMAINS: &[&[TaskDef]] = &[
     domains::cartpole::TASKS,
     domains::pendulum::TASKS,
+    domains::acrobot::TASKS,
 ];
 
 /// All tasks.

@@ -1,4 +1,5 @@
 //! One module per DMC domain, each exporting its `TASKS`.
 
+pub mod acrobot;
 pub mod cartpole;
 pub mod pendulum;
