@@ -33,6 +33,9 @@ pub enum Error {
         /// The task names.
         known: String,
     },
+    /// A model that dm_control builds in code could not be built from its template.
+    #[error(transparent)]
+    Model(#[from] crate::models::ModelError),
     /// The random generator refused an argument.
     #[error(transparent)]
     Rng(#[from] RngError),

@@ -7,6 +7,7 @@ use crate::task::TaskDef;
 /// Every domain's task table, in the order `dmc list` prints them.
 const DOMAINS: &[&[TaskDef]] = &[
     domains::cartpole::TASKS,
+    domains::swimmer::TASKS,
     domains::pendulum::TASKS,
     domains::acrobot::TASKS,
 ];
