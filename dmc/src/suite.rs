@@ -10,6 +10,7 @@ const DOMAINS: &[&[TaskDef]] = &[
     domains::swimmer::TASKS,
     domains::pendulum::TASKS,
     domains::acrobot::TASKS,
+    domains::cheetah::TASKS,
 ];
 
 /// All tasks.

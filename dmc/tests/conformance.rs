@@ -59,6 +59,20 @@ const FREE_REWARD: f64 = 1e-9;
 const RESET_STATE: f64 = 1e-12;
 const RESET_OBS: f64 = 1e-9;
 
+/// Bounds for the state and observation after `reset(seed)` for the 100 seeds of
+/// `traces/resets/`: `(RESET_STATE, RESET_OBS)` unless noted.
+fn reset_seed_bounds(task: &str, seed: u32) -> (f64, f64) {
+    match (task, seed) {
+        // cheetah's reset runs 200 physics steps with the feet in contact. For these three
+        // seeds MuJoCo 2.2.2 ends up 5.2e-9 (100), 9.4e-8 (117) and 6.5e-8 (134) away in
+        // qpos from the 4.0.1 trace (qvel up to 8.6e-7), while the other 97 seeds agree to
+        // 1.2e-15. An independent 2.2.2 run (gen/mj222.py's ctypes binding, the same
+        // initialize_episode) gives our qpos bit for bit, so this is 4.0.1 vs 2.2.2.
+        ("cheetah_run", 100 | 117 | 134) => (2e-6, 2e-6),
+        _ => (RESET_STATE, RESET_OBS),
+    }
+}
+
 fn wanted(task: &str) -> bool {
     match std::env::var("DMC_TASKS") {
         Ok(list) if !list.is_empty() => list.split(',').any(|t| task.starts_with(t.trim())),
@@ -156,6 +170,7 @@ fn check_resets(task: &str, xml_dir: &Path, worst: &mut Worst, failures: &mut Ve
     let mut env = dmc::Env::new(dmc::suite::get(task).unwrap(), xml_dir).unwrap();
     for line in &lines[1..] {
         let seed = line["seed"].as_u64().unwrap() as u32;
+        let (state_bound, obs_bound) = reset_seed_bounds(task, seed);
         let ts = env.reset(Some(seed)).unwrap();
         let obs = ts.observation.to_vec();
         let d = env.physics().data();
@@ -163,12 +178,12 @@ fn check_resets(task: &str, xml_dir: &Path, worst: &mut Worst, failures: &mut Ve
         let e =
             max_abs(d.qpos(), &floats(&st["qpos"])).max(max_abs(d.qvel(), &floats(&st["qvel"])));
         worst.reset_state = worst.reset_state.max(e);
-        if !(e <= RESET_STATE) {
+        if !(e <= state_bound) {
             failures.push(format!("{task} reset seed {seed}: state error {e:.3e}"));
         }
         let e = observation_error(&env, &obs, &line["observation"]);
         worst.reset_obs = worst.reset_obs.max(e);
-        if !(e <= RESET_OBS) {
+        if !(e <= obs_bound) {
             failures.push(format!(
                 "{task} reset seed {seed}: observation error {e:.3e}"
             ));

@@ -2,5 +2,6 @@
 
 pub mod acrobot;
 pub mod cartpole;
+pub mod cheetah;
 pub mod pendulum;
 pub mod swimmer;
