@@ -11,6 +11,7 @@ const DOMAINS: &[&[TaskDef]] = &[
     domains::pendulum::TASKS,
     domains::acrobot::TASKS,
     domains::cheetah::TASKS,
+    domains::reacher::TASKS,
 ];
 
 /// All tasks.

@@ -4,4 +4,5 @@ pub mod acrobot;
 pub mod cartpole;
 pub mod cheetah;
 pub mod pendulum;
+pub mod reacher;
 pub mod swimmer;
