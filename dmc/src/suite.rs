@@ -12,6 +12,7 @@ const DOMAINS: &[&[TaskDef]] = &[
     domains::acrobot::TASKS,
     domains::cheetah::TASKS,
     domains::reacher::TASKS,
+    domains::finger::TASKS,
 ];
 
 /// All tasks.

@@ -3,6 +3,7 @@
 pub mod acrobot;
 pub mod cartpole;
 pub mod cheetah;
+pub mod finger;
 pub mod pendulum;
 pub mod reacher;
 pub mod swimmer;
