@@ -1,0 +1,255 @@
+//! `dmc bench`: physics steps/s, render frames/s and environment throughput, as a table
+//! (or JSON for `bench/compare_dm_control.sh`). Each figure is the median of several
+//! timed chunks, so a noisy machine moves it less.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::Result;
+use clap::Args;
+use serde_json::{json, Value};
+
+use dmc::rng::RandomState;
+use dmc::{Env, PixelEnv, PixelOptions, VecPixelEnv};
+use mujoco::{Camera, Data, RenderOptions, Renderer};
+
+/// Arguments of `dmc bench`.
+#[derive(Args)]
+pub struct BenchArgs {
+    /// Comma-separated task names or prefixes (default: every task for physics and state
+    /// envs; cartpole_swingup, walker_walk, cheetah_run, reacher_easy for rendering).
+    #[arg(long)]
+    tasks: Option<String>,
+    /// Seconds per timed chunk.
+    #[arg(long, default_value_t = 0.4)]
+    seconds: f64,
+    /// Timed chunks per figure (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    chunks: usize,
+    /// Workers for the vectorised pixel env (default: the number of cores).
+    #[arg(long)]
+    workers: Option<usize>,
+    /// Sections to run: physics, render, state, pixels (comma-separated; default all).
+    #[arg(long, default_value = "physics,render,state,pixels")]
+    only: String,
+    /// Print one JSON object instead of tables.
+    #[arg(long)]
+    json: bool,
+    /// Folder of the DMC XMLs (default: the repository's xml/).
+    #[arg(long)]
+    xml_dir: Option<PathBuf>,
+}
+
+const RENDER_TASKS: &[&str] = &["cartpole_swingup", "walker_walk", "cheetah_run", "reacher_easy"];
+
+/// Runs `op` repeatedly in `chunks` chunks of about `seconds` each and returns the
+/// median rate in operations per second. `op` returns how many operations it did.
+fn rate(seconds: f64, chunks: usize, mut op: impl FnMut() -> Result<u64>) -> Result<f64> {
+    op()?; // warm-up
+    let mut rates = Vec::with_capacity(chunks);
+    for _ in 0..chunks.max(1) {
+        let start = Instant::now();
+        let mut n = 0u64;
+        while start.elapsed().as_secs_f64() < seconds {
+            n += op()?;
+        }
+        rates.push(n as f64 / start.elapsed().as_secs_f64());
+    }
+    rates.sort_by(|a, b| a.total_cmp(b));
+    Ok(rates[rates.len() / 2])
+}
+
+fn selected(args: &BenchArgs, default: &[&str]) -> Vec<&'static dmc::TaskDef> {
+    let wanted: Vec<String> = match &args.tasks {
+        Some(list) => list.split(',').map(|s| s.trim().to_string()).collect(),
+        None => default.iter().map(|s| s.to_string()).collect(),
+    };
+    dmc::suite::all()
+        .filter(|d| wanted.is_empty() || wanted.iter().any(|w| d.name().starts_with(w.as_str())))
+        .collect()
+}
+
+/// Raw `mj_step` rate of each distinct model, with random controls.
+fn physics(args: &BenchArgs, dir: &std::path::Path) -> Result<Vec<Value>> {
+    let mut rows = Vec::new();
+    let mut seen = Vec::new();
+    for def in selected(args, &[]) {
+        if seen.contains(&def.model.file) {
+            continue;
+        }
+        seen.push(def.model.file);
+        let model = Arc::new(dmc::env::load_model(def, dir)?);
+        let mut data = Data::new(model.clone())?;
+        let mut rng = RandomState::new(0);
+        let r = rate(args.seconds, args.chunks, || {
+            data.reset()?;
+            for _ in 0..200 {
+                for c in data.ctrl_mut() {
+                    *c = 2.0 * rng.random_sample() - 1.0;
+                }
+                data.step()?;
+            }
+            Ok(200)
+        })?;
+        rows.push(json!({"model": def.model.file, "mj_step_per_s": r}));
+    }
+    Ok(rows)
+}
+
+/// Render frames/s at 84x84 for three looks, and the read-back share.
+fn render(args: &BenchArgs, dir: &std::path::Path) -> Result<Vec<Value>> {
+    let mut rows = Vec::new();
+    for def in selected(args, RENDER_TASKS) {
+        let mut env = Env::new(def, dir)?;
+        env.reset(Some(0))?;
+        let camera = Camera::Fixed(def.pixel_camera);
+        let mut row = json!({"task": def.name()});
+        let looks = [
+            ("default", RenderOptions::new(84, 84)),
+            ("no_shadows", RenderOptions { shadows: false, ..RenderOptions::new(84, 84) }),
+            ("fast", RenderOptions::fast(84, 84)),
+        ];
+        for (name, opts) in looks {
+            let mut r = Renderer::new(env.physics().model(), opts)?;
+            let mut frame = vec![0u8; 84 * 84 * 3];
+            let data = env.physics_mut().data_mut();
+            let full = rate(args.seconds, args.chunks, || {
+                r.render(data, camera, &mut frame)?;
+                Ok(1)
+            })?;
+            let draw = rate(args.seconds, args.chunks, || {
+                r.draw(data, camera)?;
+                Ok(1)
+            })?;
+            row[format!("{name}_fps")] = json!(full);
+            row[format!("{name}_readback_ms")] = json!((1000.0 / full - 1000.0 / draw).max(0.0));
+        }
+        rows.push(row);
+    }
+    Ok(rows)
+}
+
+/// State-env control steps/s, beside raw mj_step × n_sub for the same task.
+fn state(args: &BenchArgs, dir: &std::path::Path) -> Result<Vec<Value>> {
+    let mut rows = Vec::new();
+    for def in selected(args, &[]) {
+        let mut env = Env::new(def, dir)?;
+        let mut rng = RandomState::new(1);
+        env.reset(Some(0))?;
+        let (lo, hi) = (env.action_spec().minimum.clone(), env.action_spec().maximum.clone());
+        let mut action = vec![0.0; lo.len()];
+        let r = rate(args.seconds, args.chunks, || {
+            for _ in 0..50 {
+                for (i, a) in action.iter_mut().enumerate() {
+                    *a = lo[i] + (hi[i] - lo[i]) * rng.random_sample();
+                }
+                if env.step(&action)?.last() {
+                    env.reset(None)?;
+                }
+            }
+            Ok(50)
+        })?;
+        rows.push(json!({"task": def.name(), "n_sub": env.n_sub_steps(), "env_steps_per_s": r}));
+    }
+    Ok(rows)
+}
+
+/// Pixel-env agent steps/s (action repeat 2 + one 84x84 frame), 1 and N workers.
+fn pixels(args: &BenchArgs, dir: &std::path::Path) -> Result<Vec<Value>> {
+    let workers = args.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+    let mut rows = Vec::new();
+    for def in selected(args, RENDER_TASKS) {
+        let mut row = json!({"task": def.name(), "workers": workers});
+        for fast in [false, true] {
+            let look = if fast { "fast" } else { "default" };
+            let opts = PixelOptions { fast_render: fast, ..PixelOptions::default() };
+            let mut env = PixelEnv::new(def, dir, opts.clone())?;
+            env.reset(Some(0))?;
+            let action = vec![0.1f32; env.action_len()];
+            let one = rate(args.seconds, args.chunks, || {
+                if env.step(&action)?.last {
+                    env.reset(None)?;
+                }
+                Ok(1)
+            })?;
+            drop(env);
+            let mut venv = VecPixelEnv::new(def, dir, opts, workers)?;
+            venv.reset(&vec![None; workers])?;
+            let actions = vec![0.1f32; workers * venv.action_len()];
+            let many = rate(args.seconds, args.chunks, || {
+                let (_, results) = venv.step(&actions)?;
+                if results.iter().any(|r| r.last) {
+                    venv.reset(&vec![None; workers])?;
+                }
+                Ok(workers as u64)
+            })?;
+            row[format!("{look}_fps_1")] = json!(one);
+            row[format!("{look}_fps_n")] = json!(many);
+        }
+        rows.push(row);
+    }
+    Ok(rows)
+}
+
+fn get(v: &Value, key: &str) -> f64 {
+    v[key].as_f64().unwrap_or(f64::NAN)
+}
+
+/// `dmc bench`.
+pub fn bench(args: BenchArgs) -> Result<()> {
+    let dir = crate::xml_dir(&args.xml_dir);
+    let sections: Vec<&str> = args.only.split(',').map(str::trim).collect();
+    let mut out = json!({"mujoco": mujoco::mujoco_version()});
+    if sections.contains(&"physics") {
+        out["physics"] = json!(physics(&args, &dir)?);
+    }
+    if sections.contains(&"render") {
+        out["render"] = json!(render(&args, &dir)?);
+    }
+    if sections.contains(&"state") {
+        out["state"] = json!(state(&args, &dir)?);
+    }
+    if sections.contains(&"pixels") {
+        out["pixels"] = json!(pixels(&args, &dir)?);
+    }
+    if args.json {
+        println!("{out}");
+        return Ok(());
+    }
+    if let Some(rows) = out["physics"].as_array() {
+        println!("\nphysics: raw mj_step/s (random controls)\n{:28} {:>12}", "model", "mj_step/s");
+        for r in rows {
+            println!("{:28} {:>12.0}", r["model"].as_str().unwrap_or(""), get(r, "mj_step_per_s"));
+        }
+    }
+    if let Some(rows) = out["render"].as_array() {
+        println!("\nrender 84x84 frames/s (read-back ms)\n{:20} {:>16} {:>16} {:>16}", "task", "default", "no shadows", "fast");
+        for r in rows {
+            let cell = |k: &str| format!("{:.0} ({:.2})", get(r, &format!("{k}_fps")), get(r, &format!("{k}_readback_ms")));
+            println!("{:20} {:>16} {:>16} {:>16}", r["task"].as_str().unwrap_or(""), cell("default"), cell("no_shadows"), cell("fast"));
+        }
+    }
+    if let Some(rows) = out["state"].as_array() {
+        println!("\nstate env: control steps/s\n{:28} {:>6} {:>14}", "task", "n_sub", "steps/s");
+        for r in rows {
+            println!("{:28} {:>6} {:>14.0}", r["task"].as_str().unwrap_or(""), r["n_sub"], get(r, "env_steps_per_s"));
+        }
+    }
+    if let Some(rows) = out["pixels"].as_array() {
+        println!("\npixel env: agent steps/s (action repeat 2 + one 84x84 frame)");
+        println!("{:20} {:>12} {:>12} {:>12} {:>12}", "task", "default x1", "default xN", "fast x1", "fast xN");
+        for r in rows {
+            println!(
+                "{:20} {:>12.1} {:>12.1} {:>12.1} {:>12.1}   (N = {})",
+                r["task"].as_str().unwrap_or(""),
+                get(r, "default_fps_1"),
+                get(r, "default_fps_n"),
+                get(r, "fast_fps_1"),
+                get(r, "fast_fps_n"),
+                r["workers"]
+            );
+        }
+    }
+    Ok(())
+}

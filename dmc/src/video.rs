@@ -1,0 +1,105 @@
+//! Writing frames: a PNG of one frame, a GIF of an episode. Files are written to a
+//! temporary name and renamed, so a kill never leaves half a file.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+
+use crate::error::{Error, Result};
+
+fn write_error(path: &Path, e: impl std::fmt::Display) -> Error {
+    Error::Write { path: path.display().to_string(), reason: e.to_string() }
+}
+
+/// Writes `path` atomically: `fill` writes into a temporary file beside it, which is
+/// then renamed over `path`.
+pub fn write_atomically(path: &Path, fill: impl FnOnce(&mut BufWriter<File>) -> Result<()>) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| write_error(path, e))?;
+    }
+    let tmp = path.with_extension(format!(
+        "{}.tmp{}",
+        path.extension().and_then(|e| e.to_str()).unwrap_or(""),
+        std::process::id()
+    ));
+    let result = (|| {
+        let mut w = BufWriter::new(File::create(&tmp).map_err(|e| write_error(path, e))?);
+        fill(&mut w)?;
+        let file = w.into_inner().map_err(|e| write_error(path, e.error()))?;
+        file.sync_all().map_err(|e| write_error(path, e))?;
+        std::fs::rename(&tmp, path).map_err(|e| write_error(path, e))
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// Writes an RGB frame (rows top first) as a PNG.
+pub fn write_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
+    if rgb.len() != (width * height * 3) as usize {
+        return Err(write_error(path, format!("frame has {} bytes, expected {width}x{height}x3", rgb.len())));
+    }
+    write_atomically(path, |w| {
+        let mut encoder = png::Encoder::new(w, width, height);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        let mut writer = encoder.write_header().map_err(|e| write_error(path, e))?;
+        writer.write_image_data(rgb).map_err(|e| write_error(path, e))?;
+        writer.finish().map_err(|e| write_error(path, e))
+    })
+}
+
+/// Collects RGB frames and writes them as an animated GIF.
+#[derive(Debug, Clone)]
+pub struct GifRecorder {
+    width: u16,
+    height: u16,
+    delay_cs: u16,
+    frames: Vec<Vec<u8>>,
+}
+
+impl GifRecorder {
+    /// A recorder for `width`×`height` frames shown `frame_seconds` each.
+    pub fn new(width: u32, height: u32, frame_seconds: f64) -> GifRecorder {
+        GifRecorder {
+            width: width.min(u16::MAX as u32) as u16,
+            height: height.min(u16::MAX as u32) as u16,
+            delay_cs: (frame_seconds * 100.0).round().clamp(1.0, u16::MAX as f64) as u16,
+            frames: Vec::new(),
+        }
+    }
+
+    /// Adds a frame (RGB, rows top first); frames of the wrong size are ignored.
+    pub fn push(&mut self, rgb: &[u8]) {
+        if rgb.len() == self.width as usize * self.height as usize * 3 {
+            self.frames.push(rgb.to_vec());
+        }
+    }
+
+    /// Number of frames collected.
+    pub fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    /// Whether no frame was collected.
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+
+    /// Writes the GIF (looping forever).
+    pub fn save(&self, path: &Path) -> Result<()> {
+        write_atomically(path, |w| {
+            let mut encoder = gif::Encoder::new(w, self.width, self.height, &[]).map_err(|e| write_error(path, e))?;
+            encoder.set_repeat(gif::Repeat::Infinite).map_err(|e| write_error(path, e))?;
+            for rgb in &self.frames {
+                // Speed 10: NeuQuant's quick setting, plenty for 84x84 previews.
+                let mut frame = gif::Frame::from_rgb_speed(self.width, self.height, rgb, 10);
+                frame.delay = self.delay_cs;
+                encoder.write_frame(&frame).map_err(|e| write_error(path, e))?;
+            }
+            Ok(())
+        })?;
+        Ok(())
+    }
+}
