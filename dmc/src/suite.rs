@@ -13,6 +13,7 @@ const DOMAINS: &[&[TaskDef]] = &[
     domains::cheetah::TASKS,
     domains::reacher::TASKS,
     domains::finger::TASKS,
+    domains::ball_in_cup::TASKS,
 ];
 
 /// All tasks.

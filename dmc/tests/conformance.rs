@@ -28,12 +28,14 @@ struct Bounds {
 fn bounds(task: &str) -> Bounds {
     match task {
         // MuJoCo 2.2.2 compiles the ball's invweight0 differently from 4.0.1, which
-        // changes the contact regulariser; seed 0's ball bounces in the cup.
+        // changes the contact regulariser; seed 0's ball bounces in the cup. Measured
+        // against the 4.0.1 traces (seed 0; seed 1 never touches the cup): qpos 9.0e-5,
+        // qvel and obs 5.6e-3, reward 0; the free run matches 2.2.2's replay exactly.
         "ball_in_cup_catch" => Bounds {
-            state: 3e-4,
-            obs: 2e-2,
+            state: 2e-4,
+            obs: 1e-2,
             reward: 0.0,
-            step_qvel: 2e-2,
+            step_qvel: 1e-2,
         },
         // 6-9 joint limits active at once; dof_invweight0 differs by ~2e-7 in 2.2.2.
         "swimmer_swimmer15" => Bounds {

@@ -1,6 +1,7 @@
 //! One module per DMC domain, each exporting its `TASKS`.
 
 pub mod acrobot;
+pub mod ball_in_cup;
 pub mod cartpole;
 pub mod cheetah;
 pub mod finger;
