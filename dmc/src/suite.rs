@@ -14,6 +14,7 @@ const DOMAINS: &[&[TaskDef]] = &[
     domains::reacher::TASKS,
     domains::finger::TASKS,
     domains::ball_in_cup::TASKS,
+    domains::walker::TASKS,
 ];
 
 /// All tasks.

@@ -8,3 +8,4 @@ pub mod finger;
 pub mod pendulum;
 pub mod reacher;
 pub mod swimmer;
+pub mod walker;
