@@ -1,0 +1,164 @@
+//! The acting half of the agent (encoder + actor), also what each distributed actor thread
+//! holds a copy of, and what an ONNX export reads by name.
+
+use tch::nn::VarStore;
+use tch::{Device, TchError, Tensor};
+
+use super::spec::{AgentSpec, ObsShape};
+use crate::nets::{Actor, Encoder};
+
+/// Encoder (pixels only) and actor with their parameter stores.
+#[derive(Debug)]
+pub struct Policy {
+    pub(crate) spec: AgentSpec,
+    pub(crate) encoder_vs: VarStore,
+    pub(crate) encoder: Option<Encoder>,
+    pub(crate) repr_dim: i64,
+    pub(crate) actor_vs: VarStore,
+    pub(crate) actor: Actor,
+}
+
+/// Sorted `(prefix.name, tensor)` pairs of a store (shallow: they share storage).
+pub(crate) fn named(vs: &VarStore, prefix: &str) -> Vec<(String, Tensor)> {
+    let mut v: Vec<(String, Tensor)> = vs
+        .variables()
+        .into_iter()
+        .map(|(k, t)| (format!("{prefix}.{k}"), t))
+        .collect();
+    v.sort_by(|a, b| a.0.cmp(&b.0));
+    v
+}
+
+impl Policy {
+    /// A freshly initialised policy on `device`.
+    pub fn new(spec: AgentSpec, device: Device) -> Self {
+        let encoder_vs = VarStore::new(device);
+        let (encoder, repr_dim) = match spec.obs {
+            ObsShape::Pixels {
+                channels,
+                height,
+                width,
+            } => {
+                let e = Encoder::new(
+                    &encoder_vs.root(),
+                    channels,
+                    height,
+                    width,
+                    spec.precision,
+                    spec.channels_last,
+                );
+                let d = e.repr_dim();
+                (Some(e), d)
+            }
+            ObsShape::State { dim } => (None, dim),
+        };
+        let actor_vs = VarStore::new(device);
+        let actor = Actor::new(
+            &actor_vs.root(),
+            repr_dim,
+            spec.action_dim,
+            spec.feature_dim,
+            spec.hidden_dim,
+        );
+        Self {
+            spec,
+            encoder_vs,
+            encoder,
+            repr_dim,
+            actor_vs,
+            actor,
+        }
+    }
+
+    /// The spec it was built from.
+    pub fn spec(&self) -> &AgentSpec {
+        &self.spec
+    }
+
+    /// Length of the representation the trunks take.
+    pub fn repr_dim(&self) -> i64 {
+        self.repr_dim
+    }
+
+    /// Device of the parameters.
+    pub fn device(&self) -> Device {
+        self.actor_vs.device()
+    }
+
+    /// h = enc(obs) for pixels (u8 or float 0..255), the observation itself for states.
+    pub fn encode(&self, obs: &Tensor) -> Tensor {
+        match &self.encoder {
+            Some(e) => e.forward(obs),
+            None => obs.shallow_clone(),
+        }
+    }
+
+    /// μ(enc(obs)), without gradient: `[B, A]` in [-1, 1].
+    pub fn act_mean(&self, obs: &Tensor) -> Tensor {
+        tch::no_grad(|| self.actor.mean(&self.encode(obs)))
+    }
+
+    /// μ for one observation given as host data (`u8` pixels or `f32` state).
+    pub fn act_mean_host(&self, obs: HostObs<'_>) -> Result<Vec<f32>, TchError> {
+        let shape = self.spec.obs.batch_shape(1);
+        let t = match obs {
+            HostObs::Pixels(p) => Tensor::f_from_slice(p)?.f_view(shape.as_slice())?,
+            HostObs::State(s) => Tensor::f_from_slice(s)?.f_view(shape.as_slice())?,
+        };
+        let mu = self.act_mean(&t.f_to_device(self.device())?);
+        Vec::<f32>::try_from(mu.f_to_device(Device::Cpu)?.f_flatten(0, -1)?)
+    }
+
+    /// Encoder and actor weights by name: `encoder.convnet.{0,2,4,6}.{weight,bias}` (pixels
+    /// only), `actor.trunk.0.*` (Linear), `actor.trunk.1.*` (LayerNorm),
+    /// `actor.policy.{0,2,4}.*` (Linear, PyTorch `[out, in]` weights). Shallow copies.
+    pub fn named_weights(&self) -> Vec<(String, Tensor)> {
+        let mut v = named(&self.encoder_vs, "encoder");
+        v.extend(named(&self.actor_vs, "actor"));
+        v
+    }
+
+    /// Deep copies of the weights on the CPU (what actor threads receive).
+    pub fn snapshot(&self) -> Vec<(String, Tensor)> {
+        tch::no_grad(|| {
+            self.named_weights()
+                .into_iter()
+                .map(|(k, t)| (k, t.to_device(Device::Cpu).copy()))
+                .collect()
+        })
+    }
+
+    /// Copies weights from a snapshot (names as in [`Policy::named_weights`]).
+    pub fn load_snapshot(&mut self, snapshot: &[(String, Tensor)]) -> Result<(), TchError> {
+        let mine = self.named_weights();
+        if mine.len() != snapshot.len() {
+            return Err(TchError::Shape(format!(
+                "policy snapshot has {} tensors, this policy {}",
+                snapshot.len(),
+                mine.len()
+            )));
+        }
+        tch::no_grad(|| {
+            for ((name, mut dst), (src_name, src)) in mine.into_iter().zip(snapshot) {
+                if &name != src_name || dst.size() != src.size() {
+                    return Err(TchError::Shape(format!(
+                        "policy snapshot tensor {src_name} {:?} does not match {name} {:?}",
+                        src.size(),
+                        dst.size()
+                    )));
+                }
+                dst.f_copy_(src)?;
+            }
+            Ok(())
+        })
+    }
+}
+
+/// One observation on the host.
+#[derive(Debug, Clone, Copy)]
+pub enum HostObs<'a> {
+    /// `u8[C·H·W]`.
+    Pixels(&'a [u8]),
+    /// `f32[S]`.
+    State(&'a [f32]),
+}

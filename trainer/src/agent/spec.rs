@@ -1,0 +1,99 @@
+//! What an agent is built from: observation shape, action size and the config's agent keys.
+
+use crate::config::{Config, CriticKind, ObsMode, Precision};
+use crate::distributional::Support;
+
+/// Shape of one agent observation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ObsShape {
+    /// `u8[channels, height, width]` (a frame stack).
+    Pixels {
+        /// Stacked channels (3 · frame stack).
+        channels: i64,
+        /// Height.
+        height: i64,
+        /// Width.
+        width: i64,
+    },
+    /// `f32[dim]`.
+    State {
+        /// Vector length.
+        dim: i64,
+    },
+}
+
+impl ObsShape {
+    /// The shape of a batch of `b` observations.
+    pub fn batch_shape(&self, b: i64) -> Vec<i64> {
+        match *self {
+            ObsShape::Pixels {
+                channels,
+                height,
+                width,
+            } => vec![b, channels, height, width],
+            ObsShape::State { dim } => vec![b, dim],
+        }
+    }
+}
+
+/// Everything that sizes and drives the agent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AgentSpec {
+    /// Observation shape.
+    pub obs: ObsShape,
+    /// Action dimension.
+    pub action_dim: i64,
+    /// Trunk output size.
+    pub feature_dim: i64,
+    /// Hidden size of the policy and critic MLPs.
+    pub hidden_dim: i64,
+    /// Distributional or scalar critic.
+    pub critic: CriticKind,
+    /// Value support (distributional critic).
+    pub support: Support,
+    /// Adam learning rate of all three optimisers.
+    pub lr: f64,
+    /// Target EMA rate τ.
+    pub critic_tau: f64,
+    /// Clip c of the target/actor-update noise.
+    pub stddev_clip: f64,
+    /// Encoder compute precision.
+    pub precision: Precision,
+    /// Encoder memory format.
+    pub channels_last: bool,
+}
+
+impl AgentSpec {
+    /// The spec of `config` for an environment with these observations and actions.
+    pub fn from_config(config: &Config, obs: ObsShape, action_dim: usize) -> Self {
+        debug_assert_eq!(
+            matches!(obs, ObsShape::Pixels { .. }),
+            config.obs == ObsMode::Pixels
+        );
+        Self {
+            obs,
+            action_dim: action_dim as i64,
+            feature_dim: config.feature_dim as i64,
+            hidden_dim: config.hidden_dim as i64,
+            critic: config.critic,
+            support: Support {
+                v_min: config.v_min,
+                v_max: config.v_max(),
+                atoms: config.num_atoms as i64,
+            },
+            lr: config.lr,
+            critic_tau: config.critic_tau,
+            stddev_clip: config.stddev_clip,
+            precision: config.precision,
+            channels_last: config.channels_last,
+        }
+    }
+
+    /// Outputs per critic head.
+    pub fn critic_outputs(&self) -> i64 {
+        match self.critic {
+            CriticKind::Distributional => self.support.atoms,
+            CriticKind::Scalar => 1,
+        }
+    }
+}

@@ -1,0 +1,254 @@
+use tch::{Device, Kind, Tensor};
+
+use super::*;
+use crate::config::{CriticKind, Precision};
+use crate::distributional::Support;
+
+fn spec(obs: ObsShape, critic: CriticKind) -> AgentSpec {
+    AgentSpec {
+        obs,
+        action_dim: 2,
+        feature_dim: 16,
+        hidden_dim: 32,
+        critic,
+        support: Support {
+            v_min: 0.0,
+            v_max: 10.0,
+            atoms: 11,
+        },
+        lr: 1e-3,
+        critic_tau: 0.01,
+        stddev_clip: 0.3,
+        precision: Precision::F32,
+        channels_last: false,
+    }
+}
+
+fn state_batch(b: i64, reward: f32, discount: f32) -> Batch {
+    tch::manual_seed(3);
+    Batch {
+        obs: Tensor::randn([b, 5], (Kind::Float, Device::Cpu)),
+        action: Tensor::rand([b, 2], (Kind::Float, Device::Cpu)) * 2.0 - 1.0,
+        reward: Tensor::full([b], reward as f64, (Kind::Float, Device::Cpu)),
+        discount: Tensor::full([b], discount as f64, (Kind::Float, Device::Cpu)),
+        next_obs: Tensor::randn([b, 5], (Kind::Float, Device::Cpu)),
+        target_noise: Tensor::randn([b, 2], (Kind::Float, Device::Cpu)),
+        actor_noise: Tensor::randn([b, 2], (Kind::Float, Device::Cpu)),
+    }
+}
+
+fn max_abs(t: &Tensor) -> f64 {
+    t.abs().max().double_value(&[])
+}
+
+#[test]
+fn ema_moves_the_target_by_tau() {
+    crate::test_threads();
+    tch::manual_seed(1);
+    let mut agent = Agent::new(
+        spec(ObsShape::State { dim: 5 }, CriticKind::Distributional),
+        Device::Cpu,
+    );
+    let before: Vec<Tensor> = sorted_params(&agent.target_vs)
+        .iter()
+        .map(|(_, t)| t.copy())
+        .collect();
+    tch::no_grad(|| {
+        for (_, mut p) in sorted_params(&agent.critic_vs) {
+            let _ = p.g_add_scalar_(1.0);
+        }
+    });
+    agent.soft_update_target();
+    for ((name, after), old) in sorted_params(&agent.target_vs).iter().zip(&before) {
+        // Target and online started equal; online moved by +1, so the target moves by τ.
+        let d = max_abs(&(after - old - 0.01));
+        assert!(d < 1e-6, "{name}: off by {d}");
+    }
+}
+
+#[test]
+fn init_is_orthogonal_with_the_right_gains_and_zero_biases() {
+    crate::test_threads();
+    tch::manual_seed(2);
+    let pix = ObsShape::Pixels {
+        channels: 9,
+        height: 84,
+        width: 84,
+    };
+    let agent = Agent::new(spec(pix, CriticKind::Distributional), Device::Cpu);
+    let eye = |n: i64| Tensor::eye(n, (Kind::Float, Device::Cpu));
+    for (name, t) in agent.state_tensors() {
+        if name.starts_with("opt.") || name.starts_with("agent.") || name.contains(".trunk.1.") {
+            continue;
+        }
+        if name.ends_with("bias") {
+            assert_eq!(max_abs(&t), 0.0, "{name} is not zero");
+            continue;
+        }
+        if name.contains("convnet") {
+            assert_eq!(t.dim(), 4, "{name} must be [out, in, 3, 3]");
+        }
+        // Bring every weight to PyTorch's [out, in·k·k] and check W Wᵀ or Wᵀ W.
+        let mats: Vec<Tensor> = if name.contains("heads.") {
+            (0..2).map(|k| t.get(k).tr()).collect()
+        } else {
+            vec![t.reshape([t.size()[0], -1])]
+        };
+        let gain2 = if name.contains("convnet") { 2.0 } else { 1.0 };
+        for m in mats {
+            let (rows, cols) = m.size2().unwrap();
+            let gram = if rows <= cols {
+                m.matmul(&m.tr())
+            } else {
+                m.tr().matmul(&m)
+            };
+            let d = max_abs(&(gram - eye(rows.min(cols)) * gain2));
+            assert!(d < 1e-4, "{name} is not orthogonal with gain² {gain2}: {d}");
+        }
+    }
+    assert_eq!(agent.policy.repr_dim(), 32 * 35 * 35);
+}
+
+#[test]
+fn critic_learns_a_fixed_target_distributional_and_scalar() {
+    crate::test_threads();
+    for critic in [CriticKind::Distributional, CriticKind::Scalar] {
+        tch::manual_seed(4);
+        let mut agent = Agent::new(spec(ObsShape::State { dim: 5 }, critic), Device::Cpu);
+        // Terminal transitions with reward 3: Q(x, a) → 3 for every sample.
+        let batch = state_batch(32, 3.0, 0.0);
+        let mut last = None;
+        for _ in 0..400 {
+            last = Some(agent.update(&batch, 0.2).unwrap().values().unwrap());
+        }
+        let v = last.unwrap();
+        assert!(
+            (v.target_mean - 3.0).abs() < 1e-5,
+            "{critic:?}: target {}",
+            v.target_mean
+        );
+        assert!(
+            (v.q_mean - 3.0).abs() < 0.1,
+            "{critic:?}: Q {} after 400 updates",
+            v.q_mean
+        );
+        assert_eq!(agent.updates(), 400);
+    }
+}
+
+#[test]
+fn actor_climbs_the_critic() {
+    crate::test_threads();
+    tch::manual_seed(5);
+    let mut agent = Agent::new(
+        spec(ObsShape::State { dim: 5 }, CriticKind::Scalar),
+        Device::Cpu,
+    );
+    // Reward equal to the first action component, terminal: the best action pushes a₀ → 1.
+    let mut batch = state_batch(64, 0.0, 0.0);
+    batch.reward = batch.action.select(1, 0).copy();
+    for _ in 0..600 {
+        agent.update(&batch, 0.1).unwrap();
+    }
+    let mu = agent.policy.act_mean(&batch.obs);
+    let mean_a0 = mu.select(1, 0).mean(Kind::Float).double_value(&[]);
+    assert!(mean_a0 > 0.8, "mean first action {mean_a0}");
+}
+
+#[test]
+fn noisy_action_clips_noise_and_passes_gradient_through_the_clamp() {
+    crate::test_threads();
+    let mu = Tensor::from_slice(&[0.95f32, 0.0, -0.5]).set_requires_grad(true);
+    let noise = Tensor::from_slice(&[1.0f32, -10.0, 0.5]);
+    let a = noisy_action(&mu, &noise, 0.2, 0.3);
+    let v: Vec<f32> = Vec::try_from(&a.detach()).unwrap();
+    assert_eq!(v, vec![1.0, -0.3, -0.4]); // 0.95 + 0.2 clamps to 1; −2 clips to −0.3
+    let g = Tensor::f_run_backward(&[a.sum(Kind::Float)], &[&mu], false, false).unwrap();
+    let g: Vec<f32> = Vec::try_from(&g[0]).unwrap();
+    assert_eq!(g, vec![1.0, 1.0, 1.0]);
+}
+
+#[test]
+fn state_round_trip_gives_identical_next_updates() {
+    crate::test_threads();
+    tch::manual_seed(6);
+    let pix = ObsShape::Pixels {
+        channels: 9,
+        height: 20,
+        width: 20,
+    };
+    let s = spec(pix, CriticKind::Distributional);
+    let mut a = Agent::new(s, Device::Cpu);
+    let batch = Batch {
+        obs: Tensor::randint(256, [4, 9, 20, 20], (Kind::Uint8, Device::Cpu)),
+        action: Tensor::rand([4, 2], (Kind::Float, Device::Cpu)),
+        reward: Tensor::rand([4], (Kind::Float, Device::Cpu)),
+        discount: Tensor::full([4], 0.97, (Kind::Float, Device::Cpu)),
+        next_obs: Tensor::randint(256, [4, 9, 20, 20], (Kind::Uint8, Device::Cpu)),
+        target_noise: Tensor::randn([4, 2], (Kind::Float, Device::Cpu)),
+        actor_noise: Tensor::randn([4, 2], (Kind::Float, Device::Cpu)),
+    };
+    a.update(&batch, 0.5).unwrap();
+    let state = a.state_tensors();
+    tch::manual_seed(99); // a different init, overwritten by the load
+    let mut b = Agent::new(s, Device::Cpu);
+    b.load_state(|n| state.iter().find(|(k, _)| k == n).map(|(_, t)| t))
+        .unwrap();
+    assert_eq!(b.updates(), 1);
+    let va = a.update(&batch, 0.5).unwrap().values().unwrap();
+    let vb = b.update(&batch, 0.5).unwrap().values().unwrap();
+    assert_eq!(va, vb);
+    for ((na, ta), (nb, tb)) in a.state_tensors().iter().zip(b.state_tensors().iter()) {
+        assert_eq!(na, nb);
+        assert_eq!(
+            max_abs(&(ta.to_kind(Kind::Double) - tb.to_kind(Kind::Double))),
+            0.0,
+            "{na}"
+        );
+    }
+    // A state for another shape is refused with the tensor's name.
+    let other = Agent::new(
+        spec(ObsShape::State { dim: 5 }, CriticKind::Distributional),
+        Device::Cpu,
+    );
+    let small = other.state_tensors();
+    let err = b
+        .load_state(|n| small.iter().find(|(k, _)| k == n).map(|(_, t)| t))
+        .unwrap_err();
+    assert!(
+        err.to_string().contains("encoder.convnet") || err.to_string().contains("trunk"),
+        "{err}"
+    );
+}
+
+#[test]
+fn bf16_and_channels_last_encoders_match_f32() {
+    crate::test_threads();
+    tch::manual_seed(7);
+    let pix = ObsShape::Pixels {
+        channels: 9,
+        height: 84,
+        width: 84,
+    };
+    let base = Policy::new(spec(pix, CriticKind::Distributional), Device::Cpu);
+    let obs = Tensor::randint(256, [3, 9, 84, 84], (Kind::Uint8, Device::Cpu));
+    let h = tch::no_grad(|| base.encode(&obs));
+    for (precision, channels_last, tol) in [
+        (Precision::F32, true, 1e-4),
+        (Precision::Bf16, false, 0.05),
+        (Precision::Bf16, true, 0.05),
+    ] {
+        let mut s = spec(pix, CriticKind::Distributional);
+        s.precision = precision;
+        s.channels_last = channels_last;
+        let mut p = Policy::new(s, Device::Cpu);
+        p.load_snapshot(&base.snapshot()).unwrap();
+        let h2 = tch::no_grad(|| p.encode(&obs));
+        let rel = max_abs(&(&h2 - &h)) / max_abs(&h);
+        assert!(
+            rel < tol,
+            "{precision:?} channels_last={channels_last}: relative error {rel}"
+        );
+        assert_eq!(h2.kind(), Kind::Float);
+    }
+}

@@ -1,0 +1,3 @@
+//! Subcommands of the `trainer` binary.
+
+pub mod config_args;

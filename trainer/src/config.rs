@@ -1,0 +1,601 @@
+//! The training configuration: D3RQ.md's defaults, DrQ-v2's difficulty overlays and per-task
+//! overrides, a user TOML file, `--set key=value` pairs and named flags, merged in that order
+//! into one validated [`Config`] that is written to the run directory.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use toml::{Table, Value};
+
+use crate::schedule::Schedule;
+
+/// The defaults, embedded so the binary needs no files beside it.
+pub const DEFAULTS_TOML: &str = include_str!("../config/defaults.toml");
+/// Difficulty overlays and per-task overrides.
+pub const OVERLAYS_TOML: &str = include_str!("../config/overlays.toml");
+
+/// What the agent observes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ObsMode {
+    /// Stacked 84×84 RGB frames through the conv encoder.
+    Pixels,
+    /// The task's proprioceptive state vector, no encoder.
+    State,
+}
+
+/// Which critic the agent learns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CriticKind {
+    /// D3rQ: categorical (C51) double critic.
+    Distributional,
+    /// DrQ-v2: scalar double critic with an MSE loss.
+    Scalar,
+}
+
+/// Where tensors live.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DeviceChoice {
+    /// The CPU.
+    Cpu,
+    /// The first CUDA GPU (an error if libtorch has none).
+    Cuda,
+    /// CUDA if available, else the CPU.
+    Auto,
+}
+
+/// Numeric precision of the conv encoder's compute.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// Everything in f32.
+    F32,
+    /// Encoder convolutions in bfloat16 with f32 master weights (autocast-style).
+    Bf16,
+}
+
+/// DrQ-v2's task difficulty, which sets the noise schedule and the training length.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Difficulty {
+    /// Looked up in DrQ-v2's task table.
+    Auto,
+    /// 1.1M frames, σ from 1.0 to 0.1 over 100k steps.
+    Easy,
+    /// 3.1M frames, σ from 1.0 to 0.1 over 500k steps.
+    Medium,
+    /// 30.1M frames, σ from 1.0 to 0.1 over 2M steps.
+    Hard,
+}
+
+impl Difficulty {
+    fn key(self) -> &'static str {
+        match self {
+            Difficulty::Auto => "auto",
+            Difficulty::Easy => "easy",
+            Difficulty::Medium => "medium",
+            Difficulty::Hard => "hard",
+        }
+    }
+}
+
+/// Every setting of a training run. Field names are the TOML keys and the `--set` keys.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)] // each key is documented in config/defaults.toml
+pub struct Config {
+    pub task: String,
+    pub obs: ObsMode,
+    pub critic: CriticKind,
+    pub seed: u64,
+    pub difficulty: Difficulty,
+    pub train_frames: u64,
+    pub seed_frames: u64,
+    pub eval_every_frames: u64,
+    pub eval_episodes: usize,
+    pub checkpoint_every_frames: u64,
+    pub action_repeat: usize,
+    pub frame_stack: usize,
+    pub discount: f64,
+    pub nstep: usize,
+    pub batch_size: usize,
+    pub lr: f64,
+    pub feature_dim: usize,
+    pub hidden_dim: usize,
+    pub critic_tau: f64,
+    pub update_every_steps: u64,
+    pub stddev_schedule: String,
+    pub stddev_clip: f64,
+    pub num_atoms: usize,
+    pub v_min: f64,
+    pub r_max: f64,
+    /// Upper end of the support; absent means `r_max · action_repeat / (1 − discount)`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub v_max: Option<f64>,
+    pub replay_capacity: usize,
+    pub prefetch_batches: usize,
+    pub save_replay: bool,
+    pub actors: usize,
+    pub actor_sync_every: u64,
+    pub device: DeviceChoice,
+    pub threads: usize,
+    pub precision: Precision,
+    pub channels_last: bool,
+    pub runs_dir: PathBuf,
+    pub save_gif: bool,
+}
+
+/// Why a configuration could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// A TOML source did not parse.
+    #[error("{source_name}: {message}")]
+    Parse {
+        /// Which layer (file path, `--set`, ...).
+        source_name: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// A config file could not be read.
+    #[error("cannot read config file {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A `--set` argument was not `key=value`.
+    #[error("--set `{0}` is not key=value (example: --set batch_size=64)")]
+    SetSyntax(String),
+    /// The merged table did not match [`Config`] (unknown key, wrong type).
+    #[error("invalid configuration: {0} (run `trainer config` to print every key with its value)")]
+    Schema(String),
+    /// A value is out of range.
+    #[error("invalid value for `{key}`: {reason}")]
+    Value {
+        /// The key.
+        key: &'static str,
+        /// What is wrong and what is allowed.
+        reason: String,
+    },
+    /// The task has no DrQ-v2 difficulty and none was given.
+    #[error(
+        "task `{0}` is not in DrQ-v2's difficulty table; pass --set difficulty=easy|medium|hard"
+    )]
+    UnknownDifficulty(String),
+}
+
+/// The user's layers on top of the built-in defaults and overlays.
+#[derive(Debug, Default, Clone)]
+pub struct UserLayers {
+    /// `--config FILE`.
+    pub file: Option<PathBuf>,
+    /// `--set key=value`, in order.
+    pub sets: Vec<String>,
+    /// Named flags (`--seed`, `--frames`, ...), already as TOML values; applied last.
+    pub flags: Table,
+}
+
+fn parse_table(text: &str, source_name: &str) -> Result<Table, ConfigError> {
+    text.parse::<Table>().map_err(|e| ConfigError::Parse {
+        source_name: source_name.to_string(),
+        message: e.to_string(),
+    })
+}
+
+/// Parses the value of `--set key=value`: a TOML value if it is one (`64`, `1e-4`, `true`,
+/// `"text"`), otherwise the raw text as a string (`linear(1,0.1,5)`, `walker_walk`).
+fn parse_set_value(raw: &str) -> Value {
+    match format!("v = {raw}").parse::<Table>() {
+        Ok(mut t) => t
+            .remove("v")
+            .unwrap_or_else(|| Value::String(raw.to_string())),
+        Err(_) => Value::String(raw.to_string()),
+    }
+}
+
+/// Parses one `key=value` argument.
+pub fn parse_set(arg: &str) -> Result<(String, Value), ConfigError> {
+    let (key, value) = arg
+        .split_once('=')
+        .ok_or_else(|| ConfigError::SetSyntax(arg.to_string()))?;
+    let key = key.trim();
+    if key.is_empty() {
+        return Err(ConfigError::SetSyntax(arg.to_string()));
+    }
+    Ok((key.to_string(), parse_set_value(value.trim())))
+}
+
+/// toml's messages span lines (`...\nin `key`\n`); the CLI prints one line.
+fn one_line(message: &str) -> String {
+    message.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+/// Copies `layer` over `base`, key by key (the config is flat). `v_max = "auto"` removes the key.
+fn merge(base: &mut Table, layer: &Table) {
+    for (k, v) in layer {
+        if k == "v_max" && v.as_str() == Some("auto") {
+            base.remove(k);
+        } else {
+            base.insert(k.clone(), v.clone());
+        }
+    }
+}
+
+fn task_matches(pattern: &str, task: &str) -> bool {
+    match pattern.strip_suffix('*') {
+        Some(prefix) => task.starts_with(prefix),
+        None => pattern == task,
+    }
+}
+
+/// The difficulty DrQ-v2 gives `task`, if it lists it.
+pub fn difficulty_of(task: &str) -> Option<Difficulty> {
+    let overlays = parse_table(OVERLAYS_TOML, "overlays.toml").ok()?;
+    let table = overlays.get("difficulty")?.as_table()?;
+    for (name, d) in [
+        ("easy", Difficulty::Easy),
+        ("medium", Difficulty::Medium),
+        ("hard", Difficulty::Hard),
+    ] {
+        let listed = table
+            .get(name)
+            .and_then(|t| t.get("tasks"))
+            .and_then(Value::as_array)
+            .is_some_and(|tasks| tasks.iter().any(|t| t.as_str() == Some(task)));
+        if listed {
+            return Some(d);
+        }
+    }
+    None
+}
+
+impl Config {
+    /// Builds the configuration from the built-in layers and the user's.
+    pub fn resolve(user: &UserLayers) -> Result<Config, ConfigError> {
+        let mut user_table = Table::new();
+        if let Some(path) = &user.file {
+            let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+                path: path.clone(),
+                source,
+            })?;
+            merge(
+                &mut user_table,
+                &parse_table(&text, &path.display().to_string())?,
+            );
+        }
+        for arg in &user.sets {
+            let (k, v) = parse_set(arg)?;
+            let mut one = Table::new();
+            one.insert(k, v);
+            merge(&mut user_table, &one);
+        }
+        merge(&mut user_table, &user.flags);
+
+        let mut table = parse_table(DEFAULTS_TOML, "defaults.toml")?;
+        let overlays = parse_table(OVERLAYS_TOML, "overlays.toml")?;
+        let task = user_table
+            .get("task")
+            .or_else(|| table.get("task"))
+            .and_then(Value::as_str)
+            .unwrap_or_default()
+            .to_string();
+        let requested: Difficulty = user_table
+            .get("difficulty")
+            .cloned()
+            .map(|v| v.try_into::<Difficulty>())
+            .transpose()
+            .map_err(|e| ConfigError::Schema(format!("difficulty: {e}")))?
+            .unwrap_or(Difficulty::Auto);
+        let difficulty = match requested {
+            Difficulty::Auto => {
+                difficulty_of(&task).ok_or_else(|| ConfigError::UnknownDifficulty(task.clone()))?
+            }
+            d => d,
+        };
+        if let Some(Value::Table(overlay)) = overlays
+            .get("difficulty")
+            .and_then(|d| d.get(difficulty.key()))
+        {
+            let mut overlay = overlay.clone();
+            overlay.remove("tasks");
+            merge(&mut table, &overlay);
+        }
+        if let Some(Value::Table(per_task)) = overlays.get("task") {
+            // Prefix patterns first, exact names last, so the most specific wins.
+            let mut matching: Vec<(&String, &Value)> = per_task
+                .iter()
+                .filter(|(pattern, _)| task_matches(pattern, &task))
+                .collect();
+            matching.sort_by_key(|(pattern, _)| !pattern.ends_with('*'));
+            for (_, v) in matching {
+                if let Value::Table(t) = v {
+                    merge(&mut table, t);
+                }
+            }
+        }
+        merge(&mut table, &user_table);
+        table.insert("difficulty".into(), Value::String(difficulty.key().into()));
+
+        let config: Config = Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::Schema(one_line(&e.to_string())))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Reads a resolved configuration (a run directory's `config.toml`).
+    pub fn from_file(path: &Path) -> Result<Config, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let config: Config = toml::from_str(&text).map_err(|e| ConfigError::Parse {
+            source_name: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Applies `--set` pairs and flags on top of a resolved configuration (used by resume).
+    pub fn with_overrides(&self, sets: &[String], flags: &Table) -> Result<Config, ConfigError> {
+        let mut table = match Value::try_from(self) {
+            Ok(Value::Table(t)) => t,
+            Ok(_) | Err(_) => {
+                return Err(ConfigError::Schema(
+                    "the configuration does not serialise".into(),
+                ))
+            }
+        };
+        for arg in sets {
+            let (k, v) = parse_set(arg)?;
+            let mut one = Table::new();
+            one.insert(k, v);
+            merge(&mut table, &one);
+        }
+        merge(&mut table, flags);
+        let config: Config = Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::Schema(one_line(&e.to_string())))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// The resolved configuration as TOML, `v_max` filled in.
+    pub fn to_toml(&self) -> String {
+        let mut resolved = self.clone();
+        resolved.v_max = Some(self.v_max());
+        // Serialising a struct of plain fields cannot fail.
+        toml::to_string(&resolved).unwrap_or_default()
+    }
+
+    /// Upper end of the value support.
+    pub fn v_max(&self) -> f64 {
+        self.v_max.unwrap_or_else(|| {
+            let v = self.r_max * self.action_repeat as f64 / (1.0 - self.discount);
+            // 2 / (1 − 0.99) is 199.99999999999983 in floating point; keep the written value
+            // readable (a support bound needs no more than micro precision).
+            (v * 1e6).round() / 1e6
+        })
+    }
+
+    /// The parsed exploration schedule.
+    pub fn schedule(&self) -> Result<Schedule, ConfigError> {
+        self.stddev_schedule
+            .parse()
+            .map_err(|e: crate::schedule::ScheduleError| ConfigError::Value {
+                key: "stddev_schedule",
+                reason: e.to_string(),
+            })
+    }
+
+    /// Agent steps of uniform random acting before learning starts.
+    pub fn seed_steps(&self) -> u64 {
+        self.seed_frames / self.action_repeat as u64
+    }
+
+    /// Agent steps of the whole run.
+    pub fn train_steps(&self) -> u64 {
+        self.train_frames / self.action_repeat as u64
+    }
+
+    /// Checks ranges; every message names the key and what is allowed.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let bad = |key: &'static str, reason: &str| {
+            Err(ConfigError::Value {
+                key,
+                reason: reason.to_string(),
+            })
+        };
+        if self.task.is_empty() {
+            return bad("task", "empty; give a DMC task such as cartpole_swingup");
+        }
+        if self.action_repeat == 0 {
+            return bad("action_repeat", "must be at least 1");
+        }
+        if self.frame_stack == 0 {
+            return bad("frame_stack", "must be at least 1");
+        }
+        if !(self.discount > 0.0 && self.discount < 1.0) {
+            return bad("discount", "must be in (0, 1)");
+        }
+        if self.nstep == 0 {
+            return bad("nstep", "must be at least 1");
+        }
+        if self.batch_size == 0 {
+            return bad("batch_size", "must be at least 1");
+        }
+        if !(self.lr > 0.0 && self.lr.is_finite()) {
+            return bad("lr", "must be a positive number");
+        }
+        if self.feature_dim == 0 || self.hidden_dim == 0 {
+            return bad(
+                "feature_dim",
+                "feature_dim and hidden_dim must be at least 1",
+            );
+        }
+        if !(self.critic_tau > 0.0 && self.critic_tau <= 1.0) {
+            return bad("critic_tau", "must be in (0, 1]");
+        }
+        if self.update_every_steps == 0 {
+            return bad("update_every_steps", "must be at least 1");
+        }
+        if !(self.stddev_clip >= 0.0 && self.stddev_clip.is_finite()) {
+            return bad("stddev_clip", "must be a non-negative number");
+        }
+        self.schedule()?;
+        if self.num_atoms < 2 {
+            return bad("num_atoms", "must be at least 2");
+        }
+        let v_max = self.v_max();
+        if !(v_max.is_finite() && self.v_min.is_finite() && v_max > self.v_min) {
+            return bad("v_max", "must be finite and greater than v_min");
+        }
+        if self.replay_capacity < self.nstep + self.frame_stack + 1 {
+            return bad(
+                "replay_capacity",
+                "must hold more than nstep + frame_stack steps",
+            );
+        }
+        if self.prefetch_batches == 0 {
+            return bad("prefetch_batches", "must be at least 1");
+        }
+        if self.actors == 0 {
+            return bad("actors", "must be at least 1");
+        }
+        if self.actor_sync_every == 0 {
+            return bad("actor_sync_every", "must be at least 1");
+        }
+        if self.eval_every_frames == 0 || self.checkpoint_every_frames == 0 {
+            return bad(
+                "eval_every_frames",
+                "eval_every_frames and checkpoint_every_frames must be at least 1",
+            );
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn resolve(sets: &[&str]) -> Result<Config, ConfigError> {
+        Config::resolve(&UserLayers {
+            sets: sets.iter().map(|s| s.to_string()).collect(),
+            ..Default::default()
+        })
+    }
+
+    #[test]
+    fn defaults_match_the_spec_table() {
+        let c = resolve(&[]).unwrap();
+        assert_eq!(c.task, "cartpole_swingup");
+        assert_eq!(c.difficulty, Difficulty::Easy);
+        assert_eq!(c.batch_size, 256);
+        assert_eq!(c.nstep, 3);
+        assert_eq!(c.lr, 1e-4);
+        assert_eq!(c.stddev_clip, 0.2);
+        assert_eq!(c.critic_tau, 0.01);
+        assert_eq!(c.seed_steps(), 2000);
+        assert_eq!(c.train_frames, 1_100_000);
+        assert_eq!(c.replay_capacity, 1_000_000);
+        assert!((c.v_max() - 200.0).abs() < 1e-9);
+        assert_eq!(c.num_atoms, 51);
+    }
+
+    #[test]
+    fn difficulty_and_task_overrides_apply() {
+        let c = resolve(&["task=walker_run"]).unwrap();
+        assert_eq!(c.difficulty, Difficulty::Medium);
+        assert_eq!(c.stddev_schedule, "linear(1.0,0.1,500000)");
+        assert_eq!(c.train_frames, 3_100_000);
+        assert_eq!((c.nstep, c.batch_size), (1, 512));
+        let h = resolve(&["task=humanoid_run"]).unwrap();
+        assert_eq!(h.difficulty, Difficulty::Hard);
+        assert_eq!((h.lr, h.feature_dim), (8e-5, 100));
+        assert_eq!(h.stddev_schedule, "linear(1.0,0.1,2000000)");
+        let q = resolve(&["task=quadruped_run"]).unwrap();
+        assert_eq!(q.replay_capacity, 100_000);
+        assert_eq!(
+            resolve(&["task=quadruped_walk"]).unwrap().replay_capacity,
+            1_000_000
+        );
+    }
+
+    #[test]
+    fn user_layers_beat_overlays_and_flags_beat_sets() {
+        let c = Config::resolve(&UserLayers {
+            sets: vec![
+                "task=walker_walk".into(),
+                "batch_size=64".into(),
+                "seed=3".into(),
+            ],
+            flags: [("seed".to_string(), Value::Integer(9))]
+                .into_iter()
+                .collect(),
+            ..Default::default()
+        })
+        .unwrap();
+        assert_eq!(c.batch_size, 64);
+        assert_eq!(c.nstep, 1);
+        assert_eq!(c.seed, 9);
+        let s = resolve(&["stddev_schedule=linear(1,0.2,50)", "lr=3e-4", "v_max=100"]).unwrap();
+        assert_eq!(s.stddev_schedule, "linear(1,0.2,50)");
+        assert_eq!(s.lr, 3e-4);
+        assert_eq!(s.v_max(), 100.0);
+    }
+
+    #[test]
+    fn errors_name_the_key_and_the_fix() {
+        let e = resolve(&["batch_sise=64"]).unwrap_err().to_string();
+        assert!(e.contains("batch_sise"), "{e}");
+        let e = resolve(&["batch_size=-1"]).unwrap_err().to_string();
+        assert!(e.contains("batch_size"), "{e}");
+        let e = resolve(&["nstep=0"]).unwrap_err().to_string();
+        assert!(e.contains("nstep"), "{e}");
+        let e = resolve(&["task=fish_swim"]).unwrap_err().to_string();
+        assert!(e.contains("difficulty=easy"), "{e}");
+        assert!(resolve(&["task=fish_swim", "difficulty=medium"]).is_ok());
+        let e = resolve(&["stddev_schedule=cos(1)"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("stddev_schedule"), "{e}");
+        let e = resolve(&["obs=rgb"]).unwrap_err().to_string();
+        assert!(e.contains("rgb"), "{e}");
+        assert!(matches!(
+            parse_set("novalue"),
+            Err(ConfigError::SetSyntax(_))
+        ));
+    }
+
+    #[test]
+    fn resolved_toml_round_trips_with_v_max() {
+        let c = resolve(&["task=cheetah_run", "critic=scalar"]).unwrap();
+        let text = c.to_toml();
+        assert!(text.contains("v_max = 200"), "{text}");
+        let dir = std::env::temp_dir().join(format!("d3rq-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("config.toml");
+        std::fs::write(&path, &text).unwrap();
+        let back = Config::from_file(&path).unwrap();
+        assert_eq!(back.critic, CriticKind::Scalar);
+        assert_eq!(back.v_max(), c.v_max());
+        assert_eq!(back.to_toml(), text);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn resume_overrides_apply_on_a_resolved_config() {
+        let c = resolve(&[]).unwrap();
+        let flags: Table = [("train_frames".to_string(), Value::Integer(2_000_000))]
+            .into_iter()
+            .collect();
+        let d = c.with_overrides(&["device=cpu".into()], &flags).unwrap();
+        assert_eq!(d.train_frames, 2_000_000);
+        assert_eq!(d.device, DeviceChoice::Cpu);
+    }
+}

@@ -1,0 +1,28 @@
+//! D3rQ: DrQ-v2 with a D4PG-style categorical double critic, trained with libtorch (tch) on
+//! DeepMind Control Suite tasks. The algorithm is specified in `../shared/D3RQ.md`; where it is
+//! silent, DrQ-v2 (facebookresearch/drqv2) is the reference.
+//!
+//! Rooms: [`config`] (layered TOML), [`nets`] (encoder, actor, critic), [`distributional`]
+//! (support, C51 projection, losses), [`agent`] (update step), [`optim`] (Adam with visible
+//! state), [`augment`] (random shift), [`replay`] (frame store, sampling, prefetch thread),
+//! [`schedule`] (σ schedules), [`rng`] (serialisable RNG), [`device`] (CPU/CUDA, threads).
+
+#![warn(missing_docs)]
+
+pub mod agent;
+pub mod augment;
+pub mod config;
+pub mod device;
+pub mod distributional;
+pub mod nets;
+pub mod optim;
+pub mod replay;
+pub mod rng;
+pub mod schedule;
+
+/// Tests run in parallel on a shared 2-core machine: libtorch's OpenMP teams (one per calling
+/// thread) spin against each other, so each torch test uses one intra-op thread.
+#[cfg(test)]
+pub(crate) fn test_threads() {
+    tch::set_num_threads(1);
+}
