@@ -108,6 +108,36 @@ pub fn tolerance_default(x: f64, bounds: (f64, f64), margin: f64) -> f64 {
     tolerance(x, bounds, margin, Sigmoid::Gaussian, 0.1)
 }
 
+/// numpy's `mean` of a 1-D float64 array: its pairwise sum (8 accumulators for 8 to 128
+/// values, halves above that), divided by the length. Task rewards average tolerances
+/// with `.mean()`; summing in numpy's order keeps them bit-identical.
+pub fn numpy_mean(x: &[f64]) -> f64 {
+    numpy_pairwise_sum(x) / x.len() as f64
+}
+
+/// numpy's `pairwise_sum` for a contiguous float64 array (`add.reduce`).
+fn numpy_pairwise_sum(a: &[f64]) -> f64 {
+    let n = a.len();
+    if n < 8 {
+        return a.iter().fold(0.0, |s, &v| s + v);
+    }
+    if n <= 128 {
+        let mut r = [0.0; 8];
+        r.copy_from_slice(&a[..8]);
+        let full = n - n % 8;
+        for block in a[8..full].chunks_exact(8) {
+            for (acc, &v) in r.iter_mut().zip(block) {
+                *acc += v;
+            }
+        }
+        let res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+        return a[full..].iter().fold(res, |s, &v| s + v);
+    }
+    let half = n / 2;
+    let half = half - half % 8;
+    numpy_pairwise_sum(&a[..half]) + numpy_pairwise_sum(&a[half..])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -154,5 +184,38 @@ mod tests {
         // gaussian equals v^(d^2).
         let g = tolerance(2.5, (0.0, 1.0), 1.0, Sigmoid::Gaussian, 0.1);
         assert!((g - 0.1f64.powf(1.5 * 1.5)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn numpy_mean_matches_numpy() {
+        // 21 values (humanoid's actuator count) whose numpy 2.4.6 mean, 306.0158230806351,
+        // differs from the left-to-right sum's 306.015823080635.
+        let x = [
+            0.0,
+            3.61615431964962,
+            67.4287911628145,
+            895.6986856800477,
+            9958.8084453764,
+            0.9612752029752999,
+            7.965654722360868,
+            52.40443416872761,
+            180.5962678942329,
+            -1872.9466354290316,
+            -0.5298361409084934,
+            -8.006667821758176,
+            -96.31309305733164,
+            -995.2398257691627,
+            -8926.476794282346,
+            -0.669239857276262,
+            -3.5525355998804264,
+            0.6814640074770175,
+            367.96051057238463,
+            6793.046521448148,
+            0.8987080958116269,
+        ];
+        let sequential = x.iter().sum::<f64>() / 21.0;
+        assert_eq!(numpy_mean(&x), 306.0158230806351);
+        assert_ne!(sequential, 306.0158230806351);
+        assert_eq!(numpy_mean(&[1.0, 2.0, 4.0]), 7.0 / 3.0);
     }
 }

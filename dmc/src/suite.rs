@@ -15,6 +15,7 @@ const DOMAINS: &[&[TaskDef]] = &[
     domains::finger::TASKS,
     domains::ball_in_cup::TASKS,
     domains::walker::TASKS,
+    domains::hopper::TASKS,
 ];
 
 /// All tasks.

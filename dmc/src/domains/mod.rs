@@ -5,6 +5,7 @@ pub mod ball_in_cup;
 pub mod cartpole;
 pub mod cheetah;
 pub mod finger;
+pub mod hopper;
 pub mod pendulum;
 pub mod reacher;
 pub mod swimmer;
