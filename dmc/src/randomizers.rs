@@ -6,9 +6,12 @@ use crate::error::Result;
 use crate::physics::Physics;
 use crate::rng::RandomState;
 
-/// numpy's `np.linalg.norm` of a short vector: `sqrt(dot(x, x))`.
+/// numpy's `np.linalg.norm` of a short vector: `sqrt(dot(x, x))`, bit for bit. The dot is
+/// OpenBLAS' `ddot`, whose x86-64 kernels sum fewer than 16 values one after the other with
+/// fused multiply-adds (`d = fma(x_i, x_i, d)`); a plain `Σ x_i²` is 1 ulp off for about one
+/// vector in ten (checked against numpy 2.4.6, the traces' version, for 2 to 15 values).
 pub fn norm(x: &[f64]) -> f64 {
-    x.iter().map(|v| v * v).sum::<f64>().sqrt()
+    x.iter().fold(0.0, |d, &v| v.mul_add(v, d)).sqrt()
 }
 
 /// `randomize_limited_and_rotational_joints`: in joint order, a limited hinge or slide
@@ -77,4 +80,47 @@ fn random_limited_quaternion(rng: &mut RandomState, limit: f64) -> Result<[f64; 
     // SAFETY: quat holds 4 numbers and axis 3, as mju_axisAngle2Quat reads and writes.
     unsafe { mujoco::sys::mju_axisAngle2Quat(quat.as_mut_ptr(), axis.as_ptr(), angle) };
     Ok(quat)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::norm;
+
+    /// `np.linalg.norm` values from numpy 2.4.6 for vectors where a plain sum of squares
+    /// rounds differently (the first is `RandomState(100).randn(4)`, quadruped's seed 100).
+    #[test]
+    fn norm_matches_numpy_bit_for_bit() {
+        let cases: [([f64; 4], f64); 3] = [
+            (
+                [
+                    0.9813207869512316,
+                    0.5142188413943821,
+                    0.22117966922140045,
+                    -1.0700433305682933,
+                ],
+                1.5560606283555083,
+            ),
+            (
+                [
+                    -0.32623805920230253,
+                    0.055676014854776905,
+                    0.22239960855530486,
+                    -1.4432169952253369,
+                ],
+                1.4972868700068793,
+            ),
+            (
+                [
+                    -0.7563523055944354,
+                    0.8164540110192858,
+                    0.7504447615341785,
+                    -0.4559469274680022,
+                ],
+                1.4176462545603892,
+            ),
+        ];
+        for (x, expected) in cases {
+            assert_eq!(norm(&x), expected, "norm({x:?})");
+        }
+    }
 }

@@ -16,6 +16,7 @@ const DOMAINS: &[&[TaskDef]] = &[
     domains::ball_in_cup::TASKS,
     domains::walker::TASKS,
     domains::hopper::TASKS,
+    domains::quadruped::TASKS,
 ];
 
 /// All tasks.

@@ -7,6 +7,7 @@ pub mod cheetah;
 pub mod finger;
 pub mod hopper;
 pub mod pendulum;
+pub mod quadruped;
 pub mod reacher;
 pub mod swimmer;
 pub mod walker;
