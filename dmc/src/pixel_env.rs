@@ -12,6 +12,43 @@ use crate::error::Result;
 use crate::state_env::{repeat_step, AgentStep};
 use crate::task::TaskDef;
 
+/// How frames are rendered. Rendering dominates a pixel env's cost on a CPU, and these
+/// trade fidelity to dm_control's pixels for speed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Look {
+    /// dm_control's pixels exactly: the model's offscreen buffer, shadows, 4x multisampling.
+    #[default]
+    DmControl,
+    /// dm_control's settings without shadows.
+    NoShadows,
+    /// A frame-sized buffer, no multisampling, no shadows ([`RenderOptions::fast`]).
+    Fast,
+}
+
+impl Look {
+    /// The renderer settings for `size`×`size` frames.
+    pub fn render_options(self, size: u32) -> RenderOptions {
+        match self {
+            Look::DmControl => RenderOptions::new(size, size),
+            Look::NoShadows => RenderOptions {
+                shadows: false,
+                ..RenderOptions::new(size, size)
+            },
+            Look::Fast => RenderOptions::fast(size, size),
+        }
+    }
+
+    /// Parses "dm_control", "no_shadows" or "fast".
+    pub fn parse(s: &str) -> Option<Look> {
+        match s {
+            "dm_control" | "default" => Some(Look::DmControl),
+            "no_shadows" => Some(Look::NoShadows),
+            "fast" => Some(Look::Fast),
+            _ => None,
+        }
+    }
+}
+
 /// How a pixel environment renders and stacks.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PixelOptions {
@@ -21,8 +58,8 @@ pub struct PixelOptions {
     pub frame_stack: usize,
     /// Control steps per agent step (2).
     pub action_repeat: usize,
-    /// The look: dm_control's (default) or a cheaper one ([`RenderOptions::fast`]).
-    pub fast_render: bool,
+    /// How frames look; dm_control's by default.
+    pub look: Look,
     /// The camera; `None` takes the task's (0; quadruped 2).
     pub camera: Option<usize>,
 }
@@ -33,7 +70,7 @@ impl Default for PixelOptions {
             size: 84,
             frame_stack: 3,
             action_repeat: 2,
-            fast_render: false,
+            look: Look::DmControl,
             camera: None,
         }
     }
@@ -42,11 +79,7 @@ impl Default for PixelOptions {
 impl PixelOptions {
     /// The renderer settings these options ask for.
     pub fn render_options(&self) -> RenderOptions {
-        if self.fast_render {
-            RenderOptions::fast(self.size, self.size)
-        } else {
-            RenderOptions::new(self.size, self.size)
-        }
+        self.look.render_options(self.size)
     }
 }
 

@@ -8,12 +8,18 @@ use std::path::Path;
 use crate::error::{Error, Result};
 
 fn write_error(path: &Path, e: impl std::fmt::Display) -> Error {
-    Error::Write { path: path.display().to_string(), reason: e.to_string() }
+    Error::Write {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    }
 }
 
 /// Writes `path` atomically: `fill` writes into a temporary file beside it, which is
 /// then renamed over `path`.
-pub fn write_atomically(path: &Path, fill: impl FnOnce(&mut BufWriter<File>) -> Result<()>) -> Result<()> {
+pub fn write_atomically(
+    path: &Path,
+    fill: impl FnOnce(&mut BufWriter<File>) -> Result<()>,
+) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| write_error(path, e))?;
     }
@@ -38,14 +44,19 @@ pub fn write_atomically(path: &Path, fill: impl FnOnce(&mut BufWriter<File>) -> 
 /// Writes an RGB frame (rows top first) as a PNG.
 pub fn write_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
     if rgb.len() != (width * height * 3) as usize {
-        return Err(write_error(path, format!("frame has {} bytes, expected {width}x{height}x3", rgb.len())));
+        return Err(write_error(
+            path,
+            format!("frame has {} bytes, expected {width}x{height}x3", rgb.len()),
+        ));
     }
     write_atomically(path, |w| {
         let mut encoder = png::Encoder::new(w, width, height);
         encoder.set_color(png::ColorType::Rgb);
         encoder.set_depth(png::BitDepth::Eight);
         let mut writer = encoder.write_header().map_err(|e| write_error(path, e))?;
-        writer.write_image_data(rgb).map_err(|e| write_error(path, e))?;
+        writer
+            .write_image_data(rgb)
+            .map_err(|e| write_error(path, e))?;
         writer.finish().map_err(|e| write_error(path, e))
     })
 }
@@ -90,13 +101,18 @@ impl GifRecorder {
     /// Writes the GIF (looping forever).
     pub fn save(&self, path: &Path) -> Result<()> {
         write_atomically(path, |w| {
-            let mut encoder = gif::Encoder::new(w, self.width, self.height, &[]).map_err(|e| write_error(path, e))?;
-            encoder.set_repeat(gif::Repeat::Infinite).map_err(|e| write_error(path, e))?;
+            let mut encoder = gif::Encoder::new(w, self.width, self.height, &[])
+                .map_err(|e| write_error(path, e))?;
+            encoder
+                .set_repeat(gif::Repeat::Infinite)
+                .map_err(|e| write_error(path, e))?;
             for rgb in &self.frames {
                 // Speed 10: NeuQuant's quick setting, plenty for 84x84 previews.
                 let mut frame = gif::Frame::from_rgb_speed(self.width, self.height, rgb, 10);
                 frame.delay = self.delay_cs;
-                encoder.write_frame(&frame).map_err(|e| write_error(path, e))?;
+                encoder
+                    .write_frame(&frame)
+                    .map_err(|e| write_error(path, e))?;
             }
             Ok(())
         })?;

@@ -130,7 +130,7 @@ fn out_of_range_actions_are_clamped_by_mujoco_as_in_dm_control() {
 fn vectorised_envs_match_single_envs() {
     let def = dmc::suite::get("cartpole_swingup").unwrap();
     let opts = PixelOptions {
-        fast_render: true,
+        look: dmc::Look::Fast,
         ..PixelOptions::default()
     };
     let mut vec_env = VecPixelEnv::new(def, &xml_dir(), opts.clone(), 2).unwrap();

@@ -120,7 +120,6 @@ impl Data {
         &self.model
     }
 
-
     /// The model, for editing; fails if other `Data` share it.
     pub fn model_mut(&mut self) -> Result<&mut Model> {
         Arc::get_mut(&mut self.model).ok_or(Error::ModelShared)
@@ -198,11 +197,10 @@ impl Data {
 
     /// The warning counters since the last reset.
     pub fn warning_counts(&self) -> WarningCounts {
-        let w = &self.raw().warning;
         let mut c = WarningCounts::default();
-        for i in 0..8 {
-            c.number[i] = w[i].number;
-            c.last_info[i] = w[i].lastinfo;
+        for (i, w) in self.raw().warning.iter().take(8).enumerate() {
+            c.number[i] = w.number;
+            c.last_info[i] = w.lastinfo;
         }
         c
     }

@@ -11,8 +11,8 @@ use clap::Args;
 use serde_json::{json, Value};
 
 use dmc::rng::RandomState;
-use dmc::{Env, PixelEnv, PixelOptions, VecPixelEnv};
-use mujoco::{Camera, Data, RenderOptions, Renderer};
+use dmc::{Env, Look, PixelEnv, PixelOptions, VecPixelEnv};
+use mujoco::{Camera, Data, Renderer};
 
 /// Arguments of `dmc bench`.
 #[derive(Args)]
@@ -41,7 +41,12 @@ pub struct BenchArgs {
     xml_dir: Option<PathBuf>,
 }
 
-const RENDER_TASKS: &[&str] = &["cartpole_swingup", "walker_walk", "cheetah_run", "reacher_easy"];
+const RENDER_TASKS: &[&str] = &[
+    "cartpole_swingup",
+    "walker_walk",
+    "cheetah_run",
+    "reacher_easy",
+];
 
 /// Runs `op` repeatedly in `chunks` chunks of about `seconds` each and returns the
 /// median rate in operations per second. `op` returns how many operations it did.
@@ -58,6 +63,11 @@ fn rate(seconds: f64, chunks: usize, mut op: impl FnMut() -> Result<u64>) -> Res
     }
     rates.sort_by(|a, b| a.total_cmp(b));
     Ok(rates[rates.len() / 2])
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
 fn selected(args: &BenchArgs, default: &[&str]) -> Vec<&'static dmc::TaskDef> {
@@ -105,25 +115,32 @@ fn render(args: &BenchArgs, dir: &std::path::Path) -> Result<Vec<Value>> {
         env.reset(Some(0))?;
         let camera = Camera::Fixed(def.pixel_camera);
         let mut row = json!({"task": def.name()});
-        let looks = [
-            ("default", RenderOptions::new(84, 84)),
-            ("no_shadows", RenderOptions { shadows: false, ..RenderOptions::new(84, 84) }),
-            ("fast", RenderOptions::fast(84, 84)),
-        ];
-        for (name, opts) in looks {
+        for (look, name) in [
+            (Look::DmControl, "default"),
+            (Look::NoShadows, "no_shadows"),
+            (Look::Fast, "fast"),
+        ] {
+            let opts = look.render_options(84);
             let mut r = Renderer::new(env.physics().model(), opts)?;
             let mut frame = vec![0u8; 84 * 84 * 3];
             let data = env.physics_mut().data_mut();
-            let full = rate(args.seconds, args.chunks, || {
-                r.render(data, camera, &mut frame)?;
-                Ok(1)
-            })?;
-            let draw = rate(args.seconds, args.chunks, || {
+            // Time the two halves of each frame separately: drawing, and reading the
+            // pixels back (which resolves the multisampled buffer).
+            let (mut draw_s, mut read_s) = (Vec::new(), Vec::new());
+            r.render(data, camera, &mut frame)?;
+            let start = Instant::now();
+            while start.elapsed().as_secs_f64() < args.seconds * args.chunks as f64 {
+                let t0 = Instant::now();
                 r.draw(data, camera)?;
-                Ok(1)
-            })?;
+                let t1 = Instant::now();
+                r.read_into(&mut frame)?;
+                draw_s.push((t1 - t0).as_secs_f64());
+                read_s.push(t1.elapsed().as_secs_f64());
+            }
+            let (draw, read) = (median(&mut draw_s), median(&mut read_s));
+            let full = 1.0 / (draw + read);
             row[format!("{name}_fps")] = json!(full);
-            row[format!("{name}_readback_ms")] = json!((1000.0 / full - 1000.0 / draw).max(0.0));
+            row[format!("{name}_readback_ms")] = json!(1000.0 * read);
         }
         rows.push(row);
     }
@@ -137,7 +154,10 @@ fn state(args: &BenchArgs, dir: &std::path::Path) -> Result<Vec<Value>> {
         let mut env = Env::new(def, dir)?;
         let mut rng = RandomState::new(1);
         env.reset(Some(0))?;
-        let (lo, hi) = (env.action_spec().minimum.clone(), env.action_spec().maximum.clone());
+        let (lo, hi) = (
+            env.action_spec().minimum.clone(),
+            env.action_spec().maximum.clone(),
+        );
         let mut action = vec![0.0; lo.len()];
         let r = rate(args.seconds, args.chunks, || {
             for _ in 0..50 {
@@ -157,13 +177,21 @@ fn state(args: &BenchArgs, dir: &std::path::Path) -> Result<Vec<Value>> {
 
 /// Pixel-env agent steps/s (action repeat 2 + one 84x84 frame), 1 and N workers.
 fn pixels(args: &BenchArgs, dir: &std::path::Path) -> Result<Vec<Value>> {
-    let workers = args.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+    let workers = args
+        .workers
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
     let mut rows = Vec::new();
     for def in selected(args, RENDER_TASKS) {
         let mut row = json!({"task": def.name(), "workers": workers});
-        for fast in [false, true] {
-            let look = if fast { "fast" } else { "default" };
-            let opts = PixelOptions { fast_render: fast, ..PixelOptions::default() };
+        for (look, name) in [
+            (Look::DmControl, "default"),
+            (Look::NoShadows, "no_shadows"),
+            (Look::Fast, "fast"),
+        ] {
+            let opts = PixelOptions {
+                look,
+                ..PixelOptions::default()
+            };
             let mut env = PixelEnv::new(def, dir, opts.clone())?;
             env.reset(Some(0))?;
             let action = vec![0.1f32; env.action_len()];
@@ -184,8 +212,8 @@ fn pixels(args: &BenchArgs, dir: &std::path::Path) -> Result<Vec<Value>> {
                 }
                 Ok(workers as u64)
             })?;
-            row[format!("{look}_fps_1")] = json!(one);
-            row[format!("{look}_fps_n")] = json!(many);
+            row[format!("{name}_fps_1")] = json!(one);
+            row[format!("{name}_fps_n")] = json!(many);
         }
         rows.push(row);
     }
@@ -218,35 +246,77 @@ pub fn bench(args: BenchArgs) -> Result<()> {
         return Ok(());
     }
     if let Some(rows) = out["physics"].as_array() {
-        println!("\nphysics: raw mj_step/s (random controls)\n{:28} {:>12}", "model", "mj_step/s");
+        println!(
+            "\nphysics: raw mj_step/s (random controls)\n{:28} {:>12}",
+            "model", "mj_step/s"
+        );
         for r in rows {
-            println!("{:28} {:>12.0}", r["model"].as_str().unwrap_or(""), get(r, "mj_step_per_s"));
+            println!(
+                "{:28} {:>12.0}",
+                r["model"].as_str().unwrap_or(""),
+                get(r, "mj_step_per_s")
+            );
         }
     }
     if let Some(rows) = out["render"].as_array() {
-        println!("\nrender 84x84 frames/s (read-back ms)\n{:20} {:>16} {:>16} {:>16}", "task", "default", "no shadows", "fast");
+        println!(
+            "\nrender 84x84 frames/s (read-back ms)\n{:20} {:>16} {:>16} {:>16}",
+            "task", "default", "no shadows", "fast"
+        );
         for r in rows {
-            let cell = |k: &str| format!("{:.0} ({:.2})", get(r, &format!("{k}_fps")), get(r, &format!("{k}_readback_ms")));
-            println!("{:20} {:>16} {:>16} {:>16}", r["task"].as_str().unwrap_or(""), cell("default"), cell("no_shadows"), cell("fast"));
+            let cell = |k: &str| {
+                format!(
+                    "{:.0} ({:.2})",
+                    get(r, &format!("{k}_fps")),
+                    get(r, &format!("{k}_readback_ms"))
+                )
+            };
+            println!(
+                "{:20} {:>16} {:>16} {:>16}",
+                r["task"].as_str().unwrap_or(""),
+                cell("default"),
+                cell("no_shadows"),
+                cell("fast")
+            );
         }
     }
     if let Some(rows) = out["state"].as_array() {
-        println!("\nstate env: control steps/s\n{:28} {:>6} {:>14}", "task", "n_sub", "steps/s");
+        println!(
+            "\nstate env: control steps/s\n{:28} {:>6} {:>14}",
+            "task", "n_sub", "steps/s"
+        );
         for r in rows {
-            println!("{:28} {:>6} {:>14.0}", r["task"].as_str().unwrap_or(""), r["n_sub"], get(r, "env_steps_per_s"));
+            println!(
+                "{:28} {:>6} {:>14.0}",
+                r["task"].as_str().unwrap_or(""),
+                r["n_sub"],
+                get(r, "env_steps_per_s")
+            );
         }
     }
     if let Some(rows) = out["pixels"].as_array() {
         println!("\npixel env: agent steps/s (action repeat 2 + one 84x84 frame)");
-        println!("{:20} {:>12} {:>12} {:>12} {:>12}", "task", "default x1", "default xN", "fast x1", "fast xN");
+        println!(
+            "{:20} {:>12} {:>12} {:>12} {:>12} {:>12} {:>12}",
+            "task",
+            "default x1",
+            "default xN",
+            "no shadow x1",
+            "no shadow xN",
+            "fast x1",
+            "fast xN"
+        );
         for r in rows {
+            let looks = ["default", "no_shadows", "fast"];
+            let cells: Vec<String> = looks
+                .iter()
+                .flat_map(|l| [get(r, &format!("{l}_fps_1")), get(r, &format!("{l}_fps_n"))])
+                .map(|v| format!("{v:>12.1}"))
+                .collect();
             println!(
-                "{:20} {:>12.1} {:>12.1} {:>12.1} {:>12.1}   (N = {})",
+                "{:20} {}   (N = {})",
                 r["task"].as_str().unwrap_or(""),
-                get(r, "default_fps_1"),
-                get(r, "default_fps_n"),
-                get(r, "fast_fps_1"),
-                get(r, "fast_fps_n"),
+                cells.join(" "),
                 r["workers"]
             );
         }

@@ -10,7 +10,11 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "dmc", version, about = "The DeepMind Control Suite on MuJoCo 2.2, natively")]
+#[command(
+    name = "dmc",
+    version,
+    about = "The DeepMind Control Suite on MuJoCo 2.2, natively"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -34,7 +38,10 @@ pub fn xml_dir(arg: &Option<PathBuf>) -> PathBuf {
 }
 
 fn list() -> Result<()> {
-    println!("{:28} {:>4} {:>4} {:>9}  observation", "task", "obs", "act", "control");
+    println!(
+        "{:28} {:>4} {:>4} {:>9}  observation",
+        "task", "obs", "act", "control"
+    );
     let dir = dmc::env::default_xml_dir();
     for def in dmc::suite::all() {
         let env = dmc::Env::new(def, &dir).with_context(|| format!("loading {}", def.name()))?;

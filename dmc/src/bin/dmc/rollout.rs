@@ -51,7 +51,8 @@ impl Actions {
 }
 
 fn read_actions(path: &PathBuf) -> Result<Vec<Vec<f64>>> {
-    let file = std::fs::File::open(path).with_context(|| format!("cannot open actions file {}", path.display()))?;
+    let file = std::fs::File::open(path)
+        .with_context(|| format!("cannot open actions file {}", path.display()))?;
     let mut out = Vec::new();
     for (n, line) in std::io::BufReader::new(file).lines().enumerate() {
         let line = line.with_context(|| format!("reading {}", path.display()))?;
@@ -59,7 +60,11 @@ fn read_actions(path: &PathBuf) -> Result<Vec<Vec<f64>>> {
             continue;
         }
         let action: Vec<f64> = serde_json::from_str(&line).with_context(|| {
-            format!("{} line {}: expected a JSON array of numbers, e.g. [0.1, -0.3]", path.display(), n + 1)
+            format!(
+                "{} line {}: expected a JSON array of numbers, e.g. [0.1, -0.3]",
+                path.display(),
+                n + 1
+            )
         })?;
         out.push(action);
     }
@@ -71,7 +76,10 @@ fn line(env: &Env, step: usize, reward: Option<f64>, discount: Option<f64>, last
     let spec = env.observation_spec();
     let mut obs = Map::new();
     for e in &spec.entries {
-        obs.insert(e.name.to_string(), json!(spec.slice(env.observation(), e.name).unwrap_or(&[])));
+        obs.insert(
+            e.name.to_string(),
+            json!(spec.slice(env.observation(), e.name).unwrap_or(&[])),
+        );
     }
     json!({
         "step": step,
@@ -104,8 +112,12 @@ pub fn rollout(args: RolloutArgs) -> Result<()> {
     env.reset(Some(args.seed))?;
     writeln!(out, "{}", line(&env, 0, None, None, false))?;
     for i in 0..steps {
-        let Some(action) = actions.next(i, &env)? else { break };
-        let ts = env.step(&action).with_context(|| format!("step {}", i + 1))?;
+        let Some(action) = actions.next(i, &env)? else {
+            break;
+        };
+        let ts = env
+            .step(&action)
+            .with_context(|| format!("step {}", i + 1))?;
         let (reward, discount, last) = (ts.reward, ts.discount, ts.last());
         writeln!(out, "{}", line(&env, i + 1, reward, discount, last))?;
         if last {
@@ -165,7 +177,10 @@ pub fn render(args: RenderArgs) -> Result<()> {
     let mut renderer = mujoco::Renderer::new(env.physics().model(), opts)?;
     let camera = mujoco::Camera::Fixed(args.camera.unwrap_or(def.pixel_camera));
     let mut frame = vec![0u8; (args.size * args.size * 3) as usize];
-    let mut gif = args.gif.as_ref().map(|_| GifRecorder::new(args.size, args.size, env.control_timestep()));
+    let mut gif = args
+        .gif
+        .as_ref()
+        .map(|_| GifRecorder::new(args.size, args.size, env.control_timestep()));
     let mut actions = Actions::Random(RandomState::new(args.seed.wrapping_add(1000)));
     env.reset(Some(args.seed))?;
     let started = std::time::Instant::now();
@@ -184,10 +199,21 @@ pub fn render(args: RenderArgs) -> Result<()> {
     let sim_seconds = started.elapsed().as_secs_f64();
     renderer.render(env.physics_mut().data_mut(), camera, &mut frame)?;
     write_png(&args.out, args.size, args.size, &frame)?;
-    println!("wrote {} ({}x{}, t={:.3}s)", args.out.display(), args.size, args.size, env.physics().data().time());
+    println!(
+        "wrote {} ({}x{}, t={:.3}s)",
+        args.out.display(),
+        args.size,
+        args.size,
+        env.physics().data().time()
+    );
     if let (Some(g), Some(path)) = (gif, args.gif.as_ref()) {
         g.save(path)?;
-        println!("wrote {} ({} frames in {:.2}s)", path.display(), g.len(), sim_seconds);
+        println!(
+            "wrote {} ({} frames in {:.2}s)",
+            path.display(),
+            g.len(),
+            sim_seconds
+        );
     }
     Ok(())
 }
