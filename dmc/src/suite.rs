@@ -17,6 +17,7 @@ const DOMAINS: &[&[TaskDef]] = &[
     domains::walker::TASKS,
     domains::hopper::TASKS,
     domains::quadruped::TASKS,
+    domains::fish::TASKS,
 ];
 
 /// All tasks.

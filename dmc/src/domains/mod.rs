@@ -5,6 +5,7 @@ pub mod ball_in_cup;
 pub mod cartpole;
 pub mod cheetah;
 pub mod finger;
+pub mod fish;
 pub mod hopper;
 pub mod pendulum;
 pub mod quadruped;
