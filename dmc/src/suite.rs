@@ -18,6 +18,7 @@ const DOMAINS: &[&[TaskDef]] = &[
     domains::hopper::TASKS,
     domains::quadruped::TASKS,
     domains::fish::TASKS,
+    domains::manipulator::TASKS,
 ];
 
 /// All tasks.
