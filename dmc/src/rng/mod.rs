@@ -117,7 +117,7 @@ impl RandomState {
     /// `get_state()`: the key, the position and the cached Gaussian.
     pub fn state(&self) -> State {
         State {
-            key: Box::new(self.mt.key),
+            key: self.mt.key.clone(),
             pos: self.mt.pos,
             cached_gaussian: self.gauss,
         }
@@ -129,7 +129,7 @@ impl RandomState {
         if state.pos > STATE_LEN {
             return Err(RngError::BadPosition(state.pos));
         }
-        self.mt.key = *state.key;
+        self.mt.key.copy_from_slice(&state.key[..]);
         self.mt.pos = state.pos;
         self.gauss = state.cached_gaussian;
         Ok(())

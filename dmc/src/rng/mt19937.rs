@@ -10,10 +10,11 @@ const UPPER_MASK: u32 = 0x8000_0000;
 const LOWER_MASK: u32 = 0x7fff_ffff;
 
 /// The raw generator state: the key words and the read position (`pos == 624` means the next
-/// draw regenerates the block first), as in numpy's `get_state()[1:3]`.
+/// draw regenerates the block first), as in numpy's `get_state()[1:3]`. The 2.5 KB key lives
+/// on the heap so that generators (and the environments holding them) stay cheap to move.
 #[derive(Clone, PartialEq, Eq)]
 pub struct Mt19937 {
-    pub(crate) key: [u32; STATE_LEN],
+    pub(crate) key: Box<[u32; STATE_LEN]>,
     pub(crate) pos: usize,
 }
 
@@ -30,7 +31,7 @@ impl std::fmt::Debug for Mt19937 {
 impl Mt19937 {
     /// `mt19937_seed(state, seed)`: the reference `init_genrand`.
     pub fn new(seed: u32) -> Self {
-        let mut key = [0u32; STATE_LEN];
+        let mut key = Box::new([0u32; STATE_LEN]);
         let mut s = seed;
         for (i, word) in key.iter_mut().enumerate() {
             *word = s;

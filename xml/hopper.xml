@@ -1,0 +1,72 @@
+<!--
+  Hopper: a planar one-legged robot (torso, pelvis, thigh, calf, foot) free to move in the
+  x-z plane. Touch sensors at the toe and heel tell whether the foot is on the ground.
+-->
+<mujoco model="planar hopper">
+  <include file="./common/skybox.xml"/>
+  <include file="./common/visual.xml"/>
+  <include file="./common/materials.xml"/>
+
+  <statistic extent="2" center="0 0 0.5"/>
+  <option timestep="0.005"/>
+
+  <default>
+    <motor ctrllimited="true" ctrlrange="-1 1"/>
+    <default class="hopper">
+      <joint type="hinge" axis="0 1 0" limited="true" damping="0.05" armature="0.2"/>
+      <geom type="capsule" material="self"/>
+      <site type="sphere" size="0.05" group="3"/>
+    </default>
+    <!-- The root degrees of freedom. -->
+    <default class="free">
+      <joint limited="false" stiffness="0" damping="0" armature="0"/>
+    </default>
+  </default>
+
+  <worldbody>
+    <camera name="cam0" pos="0 -2.8 0.8" euler="90 0 0" mode="trackcom"/>
+    <camera name="back" pos="-2 -0.2 1.2" xyaxes="0.2 -1 0 0.5 0 2" mode="trackcom"/>
+    <geom name="floor" type="plane" pos="48 0 0" size="50 1 0.2" conaffinity="1" material="grid"/>
+
+    <body name="torso" pos="0 0 1" childclass="hopper">
+      <light name="top" pos="0 0 2" mode="trackcom"/>
+      <joint name="rootx" class="free" type="slide" axis="1 0 0"/>
+      <joint name="rootz" class="free" type="slide" axis="0 0 1"/>
+      <joint name="rooty" class="free" type="hinge" axis="0 1 0"/>
+      <geom name="torso" fromto="0 0 -0.05 0 0 0.2" size="0.0653"/>
+      <geom name="nose" fromto="0.08 0 0.13 0.15 0 0.14" size="0.03"/>
+
+      <body name="pelvis" pos="0 0 -0.05">
+        <joint name="waist" range="-30 30"/>
+        <geom name="pelvis" fromto="0 0 0 0 0 -0.15" size="0.065"/>
+        <body name="thigh" pos="0 0 -0.2">
+          <joint name="hip" range="-170 10"/>
+          <geom name="thigh" fromto="0 0 0 0 0 -0.33" size="0.04"/>
+          <body name="calf" pos="0 0 -0.33">
+            <joint name="knee" range="5 150"/>
+            <geom name="calf" fromto="0 0 0 0 0 -0.32" size="0.03"/>
+            <body name="foot" pos="0 0 -0.32">
+              <joint name="ankle" range="-45 45"/>
+              <geom name="foot" fromto="-0.08 0 0 0.17 0 0" size="0.04"/>
+              <site name="touch_toe" pos="0.17 0 0"/>
+              <site name="touch_heel" pos="-0.08 0 0"/>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+
+  <sensor>
+    <subtreelinvel name="torso_subtreelinvel" body="torso"/>
+    <touch name="touch_toe" site="touch_toe"/>
+    <touch name="touch_heel" site="touch_heel"/>
+  </sensor>
+
+  <actuator>
+    <motor name="waist" joint="waist" gear="30"/>
+    <motor name="hip" joint="hip" gear="40"/>
+    <motor name="knee" joint="knee" gear="30"/>
+    <motor name="ankle" joint="ankle" gear="10"/>
+  </actuator>
+</mujoco>
