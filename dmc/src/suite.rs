@@ -19,6 +19,7 @@ const DOMAINS: &[&[TaskDef]] = &[
     domains::quadruped::TASKS,
     domains::fish::TASKS,
     domains::manipulator::TASKS,
+    domains::humanoid::TASKS,
 ];
 
 /// All tasks.

@@ -7,6 +7,7 @@ pub mod cheetah;
 pub mod finger;
 pub mod fish;
 pub mod hopper;
+pub mod humanoid;
 pub mod manipulator;
 pub mod pendulum;
 pub mod quadruped;
