@@ -75,8 +75,11 @@ fn selected(args: &BenchArgs, default: &[&str]) -> Vec<&'static dmc::TaskDef> {
         Some(list) => list.split(',').map(|s| s.trim().to_string()).collect(),
         None => default.iter().map(|s| s.to_string()).collect(),
     };
+    // A full task name selects that task; anything else is a prefix ("walker").
+    let matches =
+        |name: &str, w: &str| name == w || (dmc::suite::get(w).is_err() && name.starts_with(w));
     dmc::suite::all()
-        .filter(|d| wanted.is_empty() || wanted.iter().any(|w| d.name().starts_with(w.as_str())))
+        .filter(|d| wanted.is_empty() || wanted.iter().any(|w| matches(&d.name(), w)))
         .collect()
 }
 
