@@ -57,8 +57,9 @@ def main():
     p.add_argument("--chunks", type=int, default=5)
     a = p.parse_args()
     tasks = a.tasks.split(",")
-    out = {"dm_control": __import__("dm_control").__version__ if hasattr(__import__("dm_control"), "__version__") else "?",
-           "mujoco": mjlib.mj_versionString().decode() if hasattr(mjlib, "mj_versionString") else str(mjlib.mj_version())}
+    import importlib.metadata
+    import mujoco
+    out = {"dm_control": importlib.metadata.version("dm-control"), "mujoco": mujoco.__version__}
     rng = np.random.RandomState(0)
 
     physics_rows, state_rows, render_rows, pixel_rows = [], [], [], []
