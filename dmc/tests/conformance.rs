@@ -72,6 +72,11 @@ fn reset_seed_bounds(task: &str, seed: u32) -> (f64, f64) {
     }
 }
 
+/// Whether an error is over its bound; a NaN error always is.
+fn exceeds(err: f64, bound: f64) -> bool {
+    err.is_nan() || err > bound
+}
+
 fn wanted(task: &str) -> bool {
     match std::env::var("DMC_TASKS") {
         Ok(list) if !list.is_empty() => list.split(',').any(|t| task.starts_with(t.trim())),
@@ -92,7 +97,7 @@ fn check_trace(path: &Path, xml_dir: &Path, worst: &mut Worst, failures: &mut Ve
     let def = dmc::suite::get(&task).unwrap();
     let mut env = dmc::Env::new(def, xml_dir).unwrap_or_else(|e| panic!("{task}: {e}"));
     let mut fail = |what: &str, err: f64, bound: f64| {
-        if !(err <= bound) {
+        if exceeds(err, bound) {
             failures.push(format!(
                 "{task} seed {seed}: {what} error {err:.3e} > {bound:.1e}"
             ));
@@ -177,19 +182,19 @@ fn check_resets(task: &str, xml_dir: &Path, worst: &mut Worst, failures: &mut Ve
         let e =
             max_abs(d.qpos(), &floats(&st["qpos"])).max(max_abs(d.qvel(), &floats(&st["qvel"])));
         worst.reset_state = worst.reset_state.max(e);
-        if !(e <= state_bound) {
+        if exceeds(e, state_bound) {
             failures.push(format!("{task} reset seed {seed}: state error {e:.3e}"));
         }
         let e = observation_error(&env, &obs, &line["observation"]);
         worst.reset_obs = worst.reset_obs.max(e);
-        if !(e <= obs_bound) {
+        if exceeds(e, obs_bound) {
             failures.push(format!(
                 "{task} reset seed {seed}: observation error {e:.3e}"
             ));
         }
         let e = model_values_error(&env, st);
         worst.model_values = worst.model_values.max(e);
-        if !(e <= 1e-12) {
+        if exceeds(e, 1e-12) {
             failures.push(format!(
                 "{task} reset seed {seed}: model values error {e:.3e}"
             ));

@@ -100,7 +100,7 @@ fn bad_actions_are_refused_and_the_env_stays_usable() {
     env.reset(Some(0)).unwrap();
     let before = env.env().physics().data().qpos().to_vec();
     for bad in [vec![f32::NAN], vec![f32::INFINITY], vec![0.1, 0.2], vec![]] {
-        let err = env.step(&bad).err().expect("refused");
+        let err = env.step(&bad).expect_err("refused");
         assert!(err.to_string().contains("cartpole_swingup"), "{err}");
     }
     assert_eq!(
