@@ -1,0 +1,79 @@
+//! The `runtime` subcommands.
+
+pub mod bench;
+pub mod infer;
+pub mod profile;
+
+use anyhow::Context;
+use clap::{Args as ClapArgs, ValueEnum};
+use runtime::{EngineChoice, LoadOptions, ObsKind, Policy};
+use std::path::PathBuf;
+
+/// How to load the model (shared by every subcommand).
+#[derive(ClapArgs, Debug, Clone)]
+pub struct ModelArgs {
+    /// The ONNX policy file.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Task the policy must be for (required knowledge for files without d3rq metadata).
+    #[arg(long)]
+    pub task: Option<String>,
+    /// Observation kind, for files without d3rq metadata (default: guessed from the input rank).
+    #[arg(long, value_enum)]
+    pub obs_kind: Option<ObsKindArg>,
+    /// Inference engine.
+    #[arg(long, value_enum, default_value_t = EngineArg::Auto)]
+    pub engine: EngineArg,
+    /// Skip the load-time cross-check of the native engine against tract.
+    #[arg(long)]
+    pub no_verify: bool,
+}
+
+/// `--obs-kind`.
+#[derive(ValueEnum, Debug, Clone, Copy)]
+pub enum ObsKindArg {
+    /// Stacked camera frames.
+    Pixels,
+    /// State vector.
+    State,
+}
+
+/// `--engine`.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EngineArg {
+    /// Native when it covers the graph, else tract.
+    Auto,
+    /// The native engine only.
+    Native,
+    /// tract-onnx's optimised plan.
+    Tract,
+}
+
+impl ModelArgs {
+    /// Loads the policy.
+    pub fn load(&self) -> anyhow::Result<Policy> {
+        let opts = LoadOptions {
+            task: self.task.clone(),
+            obs_kind: self.obs_kind.map(|k| match k {
+                ObsKindArg::Pixels => ObsKind::Pixels,
+                ObsKindArg::State => ObsKind::State,
+            }),
+            engine: match self.engine {
+                EngineArg::Auto => EngineChoice::Auto,
+                EngineArg::Native => EngineChoice::Native,
+                EngineArg::Tract => EngineChoice::Tract,
+            },
+            verify: !self.no_verify && self.engine != EngineArg::Tract,
+        };
+        let policy = Policy::load_with(&self.model, &opts)
+            .with_context(|| format!("loading {}", self.model.display()))?;
+        if let Some(why) = &policy.info().native_unavailable {
+            if self.engine == EngineArg::Auto {
+                eprintln!(
+                    "note: running on tract (the native engine does not cover this graph: {why})"
+                );
+            }
+        }
+        Ok(policy)
+    }
+}

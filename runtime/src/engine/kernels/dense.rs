@@ -1,0 +1,237 @@
+//! Dense layer for one observation: `y = act(W·x + b)`, a matrix-vector product.
+//!
+//! With a batch of one every weight is used once per call, so the layer is bound by how fast
+//! the weights stream from cache/memory, not by arithmetic. The weights are stored one
+//! output row after another (`[N][K_pad]`, rows padded to 16 floats with zeros), read
+//! strictly sequentially, four rows at a time so each input vector load feeds four
+//! multiply-adds. The input's logical order can differ from its memory order (a flattened
+//! channels-last convolution output): rows are permuted at packing time, never the input at
+//! run time.
+
+use super::Activation;
+
+/// A dense layer ready to run.
+#[derive(Debug, Clone)]
+pub struct PackedDense {
+    /// Outputs.
+    pub n: usize,
+    /// Inputs as stored in memory (the input buffer's length).
+    pub k: usize,
+    /// `k` rounded up to 16: the row stride of `weights`.
+    pub k_pad: usize,
+    /// `[n][k_pad]`, zero past `k` and at input positions that hold no logical element.
+    pub weights: Vec<f32>,
+    /// `n` biases.
+    pub bias: Vec<f32>,
+    /// Applied to the output.
+    pub act: Activation,
+}
+
+impl PackedDense {
+    /// Packs a weight given by `w(logical_k, n)`, with `phys_of_logical[k]` the memory
+    /// position of logical input `k` (identity for a plain vector) and `k_phys` the length
+    /// of the input in memory.
+    pub fn new(
+        n: usize,
+        k_phys: usize,
+        phys_of_logical: &[usize],
+        w: impl Fn(usize, usize) -> f32,
+        bias: Option<Vec<f32>>,
+    ) -> Self {
+        let k_pad = k_phys.div_ceil(16) * 16;
+        let mut weights = vec![0.0; n * k_pad];
+        for (kl, &kp) in phys_of_logical.iter().enumerate() {
+            for j in 0..n {
+                weights[j * k_pad + kp] = w(kl, j);
+            }
+        }
+        PackedDense {
+            n,
+            k: k_phys,
+            k_pad,
+            weights,
+            bias: bias.unwrap_or_else(|| vec![0.0; n]),
+            act: Activation::None,
+        }
+    }
+
+    /// Runs the layer: `x` has `k` floats, `out` at least `n`.
+    pub fn run(&self, x: &[f32], out: &mut [f32]) {
+        assert!(
+            x.len() >= self.k && out.len() >= self.n,
+            "dense buffers too short"
+        );
+        #[cfg(target_arch = "x86_64")]
+        if super::has_avx512() {
+            // SAFETY: AVX-512F is present; reads stay within `k` floats of `x` (masked tail)
+            // and `n·k_pad` of the weights, writes within `n` floats of `out` (asserted).
+            unsafe { avx512::run(self, x, out) };
+            self.act.apply(&mut out[..self.n]);
+            return;
+        }
+        self.run_portable(x, out);
+    }
+
+    /// The portable path (and the reference the AVX-512 path is tested against).
+    pub fn run_portable(&self, x: &[f32], out: &mut [f32]) {
+        let x = &x[..self.k];
+        for (j, o) in out[..self.n].iter_mut().enumerate() {
+            let row = &self.weights[j * self.k_pad..][..self.k];
+            // Eight independent partial sums: vectorisable without reassociating a single
+            // sum, which the compiler may not do for floats.
+            let mut lanes = [0.0f32; 8];
+            let mut rc = row.chunks_exact(8);
+            let mut xc = x.chunks_exact(8);
+            for (r, v) in (&mut rc).zip(&mut xc) {
+                for l in 0..8 {
+                    lanes[l] += r[l] * v[l];
+                }
+            }
+            let mut s: f32 = lanes.iter().sum();
+            for (r, v) in rc.remainder().iter().zip(xc.remainder()) {
+                s += r * v;
+            }
+            *o = s + self.bias[j];
+        }
+        self.act.apply(&mut out[..self.n]);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use super::PackedDense;
+    use std::arch::x86_64::*;
+
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn run(d: &PackedDense, x: &[f32], out: &mut [f32]) {
+        let full = d.k / 16;
+        let tail = d.k % 16;
+        let mask: __mmask16 = ((1u32 << tail) - 1) as __mmask16;
+        let xp = x.as_ptr();
+        let mut j = 0;
+        while j + 4 <= d.n {
+            let w = d.weights.as_ptr().add(j * d.k_pad);
+            let (w0, w1, w2, w3) = (w, w.add(d.k_pad), w.add(2 * d.k_pad), w.add(3 * d.k_pad));
+            let mut a = [_mm512_setzero_ps(); 8];
+            let mut i = 0;
+            // Two accumulators per row hide the multiply-add latency.
+            while i + 2 <= full {
+                let o = 16 * i;
+                let x0 = _mm512_loadu_ps(xp.add(o));
+                let x1 = _mm512_loadu_ps(xp.add(o + 16));
+                a[0] = _mm512_fmadd_ps(_mm512_loadu_ps(w0.add(o)), x0, a[0]);
+                a[1] = _mm512_fmadd_ps(_mm512_loadu_ps(w1.add(o)), x0, a[1]);
+                a[2] = _mm512_fmadd_ps(_mm512_loadu_ps(w2.add(o)), x0, a[2]);
+                a[3] = _mm512_fmadd_ps(_mm512_loadu_ps(w3.add(o)), x0, a[3]);
+                a[4] = _mm512_fmadd_ps(_mm512_loadu_ps(w0.add(o + 16)), x1, a[4]);
+                a[5] = _mm512_fmadd_ps(_mm512_loadu_ps(w1.add(o + 16)), x1, a[5]);
+                a[6] = _mm512_fmadd_ps(_mm512_loadu_ps(w2.add(o + 16)), x1, a[6]);
+                a[7] = _mm512_fmadd_ps(_mm512_loadu_ps(w3.add(o + 16)), x1, a[7]);
+                i += 2;
+            }
+            if i < full {
+                let o = 16 * i;
+                let x0 = _mm512_loadu_ps(xp.add(o));
+                a[0] = _mm512_fmadd_ps(_mm512_loadu_ps(w0.add(o)), x0, a[0]);
+                a[1] = _mm512_fmadd_ps(_mm512_loadu_ps(w1.add(o)), x0, a[1]);
+                a[2] = _mm512_fmadd_ps(_mm512_loadu_ps(w2.add(o)), x0, a[2]);
+                a[3] = _mm512_fmadd_ps(_mm512_loadu_ps(w3.add(o)), x0, a[3]);
+            }
+            if tail > 0 {
+                let o = 16 * full;
+                let x0 = _mm512_maskz_loadu_ps(mask, xp.add(o));
+                a[0] = _mm512_fmadd_ps(_mm512_loadu_ps(w0.add(o)), x0, a[0]);
+                a[1] = _mm512_fmadd_ps(_mm512_loadu_ps(w1.add(o)), x0, a[1]);
+                a[2] = _mm512_fmadd_ps(_mm512_loadu_ps(w2.add(o)), x0, a[2]);
+                a[3] = _mm512_fmadd_ps(_mm512_loadu_ps(w3.add(o)), x0, a[3]);
+            }
+            for r in 0..4 {
+                let s = _mm512_reduce_add_ps(_mm512_add_ps(a[r], a[r + 4]));
+                *out.get_unchecked_mut(j + r) = s + d.bias[j + r];
+            }
+            j += 4;
+        }
+        while j < d.n {
+            let w = d.weights.as_ptr().add(j * d.k_pad);
+            let mut a = _mm512_setzero_ps();
+            for i in 0..full {
+                a = _mm512_fmadd_ps(
+                    _mm512_loadu_ps(w.add(16 * i)),
+                    _mm512_loadu_ps(xp.add(16 * i)),
+                    a,
+                );
+            }
+            if tail > 0 {
+                let x0 = _mm512_maskz_loadu_ps(mask, xp.add(16 * full));
+                a = _mm512_fmadd_ps(_mm512_loadu_ps(w.add(16 * full)), x0, a);
+            }
+            *out.get_unchecked_mut(j) = _mm512_reduce_add_ps(a) + d.bias[j];
+            j += 1;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rand_vec(n: usize, seed: u64) -> Vec<f32> {
+        let mut s = seed;
+        (0..n)
+            .map(|_| {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((s >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+            })
+            .collect()
+    }
+
+    fn check(n: usize, k: usize) {
+        let w = rand_vec(n * k, 7); // [k][n], like an ONNX MatMul right operand
+        let x = rand_vec(k, 8);
+        let b = rand_vec(n, 9);
+        let ident: Vec<usize> = (0..k).collect();
+        let d = PackedDense::new(n, k, &ident, |kl, j| w[kl * n + j], Some(b.clone()));
+        let mut fast = vec![f32::NAN; n];
+        let mut portable = vec![f32::NAN; n];
+        d.run(&x, &mut fast);
+        d.run_portable(&x, &mut portable);
+        for j in 0..n {
+            let want: f64 = (0..k).map(|i| (x[i] * w[i * n + j]) as f64).sum::<f64>() + b[j] as f64;
+            for got in [fast[j], portable[j]] {
+                assert!(
+                    (got as f64 - want).abs() < 1e-4,
+                    "n {n} k {k} j {j}: {got} vs {want}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn matches_reference_on_many_shapes() {
+        for (n, k) in [
+            (50, 39200),
+            (1024, 50),
+            (6, 1024),
+            (1, 1),
+            (5, 17),
+            (9, 33),
+            (4, 31),
+        ] {
+            check(n, k);
+        }
+    }
+
+    #[test]
+    fn permuted_inputs_are_read_in_logical_order() {
+        // Logical input k lives at memory position perm[k]; position 2 holds no element.
+        let perm = [3usize, 0, 1];
+        let x_mem = [20.0f32, 30.0, 0.0, 10.0]; // logical x = [10, 20, 30]
+        let w = [1.0f32, 2.0, 3.0]; // one output
+        let d = PackedDense::new(1, 4, &perm, |k, _| w[k], None);
+        let mut out = [0.0];
+        d.run(&x_mem, &mut out);
+        assert_eq!(out[0], 10.0 + 40.0 + 90.0);
+    }
+}

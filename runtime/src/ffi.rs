@@ -1,0 +1,208 @@
+//! C ABI: load a policy, act, free, read the last error. Declared in
+//! `runtime/include/d3rq_runtime.h` (generated from this file by cbindgen; the
+//! `c_header_is_current` test fails when they drift apart).
+//!
+//! Every function catches panics (none should happen) so no Rust unwinding crosses into C.
+//! Functions that fail return NULL or a negative code and leave a message for
+//! [`d3rq_last_error`] on the calling thread.
+
+use crate::{LoadOptions, Policy};
+use std::cell::RefCell;
+use std::ffi::{c_char, CStr, CString};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+/// A loaded policy. Opaque to C; one per thread that acts (acting is not thread-safe on one
+/// handle, loading one handle per thread is).
+pub struct D3rqPolicy {
+    policy: Policy,
+}
+
+/// Success.
+pub const D3RQ_OK: i32 = 0;
+/// Failure; see `d3rq_last_error()`.
+pub const D3RQ_ERROR: i32 = -1;
+
+thread_local! {
+    static LAST_ERROR: RefCell<CString> = RefCell::new(CString::default());
+}
+
+fn set_error(msg: impl Into<String>) {
+    let mut bytes = msg.into().into_bytes();
+    bytes.retain(|&b| b != 0);
+    let c = CString::new(bytes).unwrap_or_default();
+    LAST_ERROR.with(|e| *e.borrow_mut() = c);
+}
+
+fn guard<T>(fail: T, f: impl FnOnce() -> Result<T, String>) -> T {
+    match catch_unwind(AssertUnwindSafe(f)) {
+        Ok(Ok(v)) => v,
+        Ok(Err(msg)) => {
+            set_error(msg);
+            fail
+        }
+        Err(_) => {
+            set_error("internal error: the runtime panicked (please report it)");
+            fail
+        }
+    }
+}
+
+/// # Safety
+/// `p` is NULL or a NUL-terminated string.
+unsafe fn opt_str<'a>(p: *const c_char, what: &str) -> Result<Option<&'a str>, String> {
+    if p.is_null() {
+        return Ok(None);
+    }
+    // SAFETY: the caller guarantees a NUL-terminated string.
+    let s = unsafe { CStr::from_ptr(p) };
+    s.to_str()
+        .map(Some)
+        .map_err(|_| format!("{what} is not valid UTF-8"))
+}
+
+/// Loads the ONNX policy at `path` (UTF-8). `task` may be NULL; when given, a policy whose
+/// metadata names another task is refused. Returns NULL on failure.
+///
+/// # Safety
+/// `path` is a NUL-terminated string; `task` is NULL or one.
+#[no_mangle]
+pub unsafe extern "C" fn d3rq_policy_load(
+    path: *const c_char,
+    task: *const c_char,
+) -> *mut D3rqPolicy {
+    guard(std::ptr::null_mut(), || {
+        // SAFETY: forwarded from this function's contract.
+        let path = unsafe { opt_str(path, "path") }?.ok_or("path is NULL")?;
+        // SAFETY: as above.
+        let task = unsafe { opt_str(task, "task") }?;
+        let opts = LoadOptions {
+            task: task.map(str::to_string),
+            ..LoadOptions::default()
+        };
+        let policy = Policy::load_with(path, &opts).map_err(|e| e.to_string())?;
+        Ok(Box::into_raw(Box::new(D3rqPolicy { policy })))
+    })
+}
+
+/// Elements in one observation (0 if `policy` is NULL).
+///
+/// # Safety
+/// `policy` is NULL or a live handle from `d3rq_policy_load`.
+#[no_mangle]
+pub unsafe extern "C" fn d3rq_policy_obs_len(policy: *const D3rqPolicy) -> usize {
+    // SAFETY: NULL or live, per the contract.
+    unsafe { policy.as_ref() }.map_or(0, |p| p.policy.info().obs_len())
+}
+
+/// Action dimensions (0 if `policy` is NULL).
+///
+/// # Safety
+/// `policy` is NULL or a live handle from `d3rq_policy_load`.
+#[no_mangle]
+pub unsafe extern "C" fn d3rq_policy_action_dim(policy: *const D3rqPolicy) -> usize {
+    // SAFETY: NULL or live, per the contract.
+    unsafe { policy.as_ref() }.map_or(0, |p| p.policy.info().action_dim)
+}
+
+/// Whether the policy takes uint8 observations (1) or float ones (0); -1 if NULL.
+///
+/// # Safety
+/// `policy` is NULL or a live handle from `d3rq_policy_load`.
+#[no_mangle]
+pub unsafe extern "C" fn d3rq_policy_input_is_u8(policy: *const D3rqPolicy) -> i32 {
+    // SAFETY: NULL or live, per the contract.
+    match unsafe { policy.as_ref() } {
+        Some(p) => i32::from(p.policy.info().input_type == crate::ElemType::U8),
+        None => -1,
+    }
+}
+
+/// # Safety
+/// See the callers.
+unsafe fn act_common(
+    policy: *mut D3rqPolicy,
+    obs: crate::Obs<'_>,
+    action: *mut f32,
+    action_len: usize,
+) -> Result<i32, String> {
+    // SAFETY: NULL or live and not used by another thread, per the callers' contract.
+    let p = unsafe { policy.as_mut() }.ok_or("policy is NULL")?;
+    let a = p.policy.act(obs).map_err(|e| e.to_string())?;
+    if action.is_null() || action_len < a.len() {
+        return Err(format!(
+            "action buffer holds {action_len} floats, the policy outputs {}",
+            a.len()
+        ));
+    }
+    // SAFETY: `action` points to at least `action_len >= a.len()` writable floats.
+    unsafe { std::ptr::copy_nonoverlapping(a.as_ptr(), action, a.len()) };
+    Ok(D3RQ_OK)
+}
+
+/// Computes the action for one uint8 observation of `obs_len` bytes (C order, no batch
+/// dimension) into `action` (room for `action_len` floats). Returns 0, or -1 on error.
+///
+/// # Safety
+/// `policy` is a live handle used by no other thread meanwhile; `obs` points to `obs_len`
+/// readable bytes; `action` to `action_len` writable floats.
+#[no_mangle]
+pub unsafe extern "C" fn d3rq_policy_act_u8(
+    policy: *mut D3rqPolicy,
+    obs: *const u8,
+    obs_len: usize,
+    action: *mut f32,
+    action_len: usize,
+) -> i32 {
+    guard(D3RQ_ERROR, || {
+        if obs.is_null() {
+            return Err("obs is NULL".into());
+        }
+        // SAFETY: `obs` points to `obs_len` readable bytes (contract).
+        let obs = unsafe { std::slice::from_raw_parts(obs, obs_len) };
+        // SAFETY: forwarded contract.
+        unsafe { act_common(policy, crate::Obs::U8(obs), action, action_len) }
+    })
+}
+
+/// Computes the action for one float observation of `obs_len` floats into `action`.
+/// Returns 0, or -1 on error.
+///
+/// # Safety
+/// As `d3rq_policy_act_u8`, with `obs` pointing to `obs_len` readable floats.
+#[no_mangle]
+pub unsafe extern "C" fn d3rq_policy_act_f32(
+    policy: *mut D3rqPolicy,
+    obs: *const f32,
+    obs_len: usize,
+    action: *mut f32,
+    action_len: usize,
+) -> i32 {
+    guard(D3RQ_ERROR, || {
+        if obs.is_null() {
+            return Err("obs is NULL".into());
+        }
+        // SAFETY: `obs` points to `obs_len` readable floats (contract).
+        let obs = unsafe { std::slice::from_raw_parts(obs, obs_len) };
+        // SAFETY: forwarded contract.
+        unsafe { act_common(policy, crate::Obs::F32(obs), action, action_len) }
+    })
+}
+
+/// Frees a policy from `d3rq_policy_load` (NULL is ignored).
+///
+/// # Safety
+/// `policy` is NULL or a live handle, not used afterwards.
+#[no_mangle]
+pub unsafe extern "C" fn d3rq_policy_free(policy: *mut D3rqPolicy) {
+    if !policy.is_null() {
+        // SAFETY: the handle came from `Box::into_raw` in `d3rq_policy_load` and is freed once.
+        drop(unsafe { Box::from_raw(policy) });
+    }
+}
+
+/// The message of the last failure on this thread ("" if none). Valid until the next
+/// failing call on this thread.
+#[no_mangle]
+pub extern "C" fn d3rq_last_error() -> *const c_char {
+    LAST_ERROR.with(|e| e.borrow().as_ptr())
+}

@@ -1,0 +1,27 @@
+//! d3rq's policy runtime: loads an ONNX policy (exported by d3rq's trainer or anyone else),
+//! runs it one observation at a time without allocating, and provides the pieces of a
+//! fixed-rate control loop (deadline scheduler, latency statistics) and a C ABI.
+//!
+//! * [`contract`]: the ONNX contract between exporter and runtime (names, metadata keys).
+//! * [`Policy`]: load, validate, act.
+//! * [`schedule`]: fixed-rate scheduling by absolute deadline.
+//! * [`stats`]: per-stage latency percentiles, as a table or JSON.
+//! * [`ffi`]: the C ABI (`include/d3rq_runtime.h`).
+//!
+//! No libtorch: the only inference dependency is tract-onnx (parsing, and the fallback
+//! engine for graphs the native engine does not cover).
+#![warn(missing_docs)]
+
+pub mod contract;
+pub mod engine;
+mod error;
+pub mod ffi;
+pub mod model_file;
+mod policy;
+pub mod schedule;
+pub mod stats;
+
+pub use contract::{ElemType, ObsKind, PolicyMetadata};
+pub use engine::EngineKind;
+pub use error::{Result, RuntimeError};
+pub use policy::{EngineChoice, LoadOptions, Obs, Policy, PolicyInfo, PolicyModel};

@@ -1,0 +1,38 @@
+//! `runtime`: run d3rq policies from the command line.
+//!
+//! * `runtime infer --model FILE --obs RAW --count N`: outputs for observations in a raw file.
+//! * `runtime bench --model FILE [--threads N] [--runs N] [--json]`: latency and throughput.
+//! * `runtime profile --model FILE`: where the time goes, per step.
+
+mod cli;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "runtime",
+    version,
+    about = "d3rq policy runtime (tract-onnx, no libtorch)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Print the policy's output for each observation of a raw file, one JSON array per line.
+    Infer(cli::infer::Args),
+    /// Measure single-observation latency percentiles and throughput.
+    Bench(cli::bench::Args),
+    /// Time each step of the program (or each tract node) over many runs.
+    Profile(cli::profile::Args),
+}
+
+fn main() -> anyhow::Result<()> {
+    match Cli::parse().command {
+        Command::Infer(a) => cli::infer::run(a),
+        Command::Bench(a) => cli::bench::run(a),
+        Command::Profile(a) => cli::profile::run(a),
+    }
+}

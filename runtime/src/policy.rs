@@ -1,0 +1,607 @@
+//! Loading a policy and running it, one observation at a time.
+
+use crate::contract::{ElemType, ObsKind, PolicyMetadata};
+use crate::engine::buffers::Buffers;
+use crate::engine::compile;
+use crate::engine::program::InputSlot;
+use crate::engine::{EngineKind, Program, TractEngine};
+use crate::error::{Result, RuntimeError};
+use crate::model_file::{self, format_dims, ModelFile};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use tract_onnx::prelude::TypedSimpleState;
+
+/// Which engine [`Policy::load_with`] should use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum EngineChoice {
+    /// The native engine when it covers the graph, else tract.
+    #[default]
+    Auto,
+    /// The native engine only; a graph it does not cover is an error.
+    Native,
+    /// tract's plan only (a reference; allocates per call).
+    Tract,
+}
+
+/// Options for [`Policy::load_with`].
+#[derive(Debug, Clone)]
+pub struct LoadOptions {
+    /// Task the caller will run; a file whose metadata names another task is refused. For a
+    /// file without d3rq metadata this is the task it is assumed to be for.
+    pub task: Option<String>,
+    /// Observation kind the caller will feed; refused if the file says otherwise. For a file
+    /// without metadata, `None` guesses from the input rank (4: pixels, 2: state).
+    pub obs_kind: Option<ObsKind>,
+    /// Engine to use.
+    pub engine: EngineChoice,
+    /// Run one observation through both engines at load and refuse the native program if
+    /// they disagree (costs the tract optimisation at load; on by default).
+    pub verify: bool,
+}
+
+impl Default for LoadOptions {
+    fn default() -> Self {
+        LoadOptions {
+            task: None,
+            obs_kind: None,
+            engine: EngineChoice::Auto,
+            verify: true,
+        }
+    }
+}
+
+impl LoadOptions {
+    /// Options expecting `task`.
+    pub fn for_task(task: impl Into<String>) -> Self {
+        LoadOptions {
+            task: Some(task.into()),
+            ..Self::default()
+        }
+    }
+}
+
+/// What a loaded policy is and how it runs.
+#[derive(Debug, Clone)]
+pub struct PolicyInfo {
+    /// The file it was loaded from.
+    pub path: PathBuf,
+    /// The graph's input name.
+    pub input_name: String,
+    /// The graph's output name.
+    pub output_name: String,
+    /// Element type of the input.
+    pub input_type: ElemType,
+    /// Input shape, batch dimension (1) included.
+    pub input_shape: Vec<usize>,
+    /// Action dimensions.
+    pub action_dim: usize,
+    /// Observation kind.
+    pub obs_kind: ObsKind,
+    /// Task, from the metadata or the caller.
+    pub task: Option<String>,
+    /// The d3rq metadata, when the file has it.
+    pub metadata: Option<PolicyMetadata>,
+    /// The engine that runs it.
+    pub engine: EngineKind,
+    /// Why the native engine was not used, when it was not.
+    pub native_unavailable: Option<String>,
+}
+
+impl PolicyInfo {
+    /// Elements in one observation.
+    pub fn obs_len(&self) -> usize {
+        self.input_shape.iter().product()
+    }
+}
+
+/// A loaded, optimised policy: immutable and shared (`Arc`) between the threads that run
+/// it, each with its own [`Policy`] (buffers or tract state).
+#[derive(Debug)]
+pub struct PolicyModel {
+    info: PolicyInfo,
+    native: Option<Program>,
+    tract: Option<TractEngine>,
+}
+
+/// An observation passed to [`Policy::act`]: raw bytes or floats, C order, batch
+/// dimension excluded.
+#[derive(Debug, Clone, Copy)]
+pub enum Obs<'a> {
+    /// Bytes (pixels; converted to float for a float model).
+    U8(&'a [u8]),
+    /// Floats (state vectors, or float pixel models).
+    F32(&'a [f32]),
+}
+
+impl<'a> From<&'a [u8]> for Obs<'a> {
+    fn from(v: &'a [u8]) -> Self {
+        Obs::U8(v)
+    }
+}
+impl<'a> From<&'a [f32]> for Obs<'a> {
+    fn from(v: &'a [f32]) -> Self {
+        Obs::F32(v)
+    }
+}
+impl<'a> From<&'a Vec<u8>> for Obs<'a> {
+    fn from(v: &'a Vec<u8>) -> Self {
+        Obs::U8(v)
+    }
+}
+impl<'a> From<&'a Vec<f32>> for Obs<'a> {
+    fn from(v: &'a Vec<f32>) -> Self {
+        Obs::F32(v)
+    }
+}
+impl<'a, const N: usize> From<&'a [u8; N]> for Obs<'a> {
+    fn from(v: &'a [u8; N]) -> Self {
+        Obs::U8(v)
+    }
+}
+impl<'a, const N: usize> From<&'a [f32; N]> for Obs<'a> {
+    fn from(v: &'a [f32; N]) -> Self {
+        Obs::F32(v)
+    }
+}
+
+enum State {
+    Native(Buffers),
+    Tract {
+        state: Box<TypedSimpleState>,
+        out: Vec<f32>,
+    },
+}
+
+/// A policy ready to act: a shared [`PolicyModel`] and this thread's working memory.
+///
+/// ```no_run
+/// # fn main() -> Result<(), runtime::RuntimeError> {
+/// let mut policy = runtime::Policy::load("models/cartpole_swingup.onnx")?;
+/// let obs = vec![0.0f32; policy.info().obs_len()];
+/// let action = policy.act(&obs)?; // &[f32], one value per action dimension
+/// # let _ = action; Ok(()) }
+/// ```
+pub struct Policy {
+    model: Arc<PolicyModel>,
+    state: State,
+}
+
+impl std::fmt::Debug for Policy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Policy")
+            .field("info", &self.model.info)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Policy {
+    /// Loads a policy with default options (any task; engine chosen automatically).
+    pub fn load(path: impl AsRef<Path>) -> Result<Policy> {
+        Self::load_with(path, &LoadOptions::default())
+    }
+
+    /// Loads a policy, refusing one whose metadata names another task than `task`.
+    pub fn load_for_task(path: impl AsRef<Path>, task: &str) -> Result<Policy> {
+        Self::load_with(path, &LoadOptions::for_task(task))
+    }
+
+    /// Loads a policy with `opts`.
+    pub fn load_with(path: impl AsRef<Path>, opts: &LoadOptions) -> Result<Policy> {
+        PolicyModel::load(path.as_ref(), opts)?.policy()
+    }
+
+    /// What the policy is.
+    pub fn info(&self) -> &PolicyInfo {
+        &self.model.info
+    }
+
+    /// The shared model, to make policies for other threads ([`PolicyModel::policy`]).
+    pub fn model(&self) -> &Arc<PolicyModel> {
+        &self.model
+    }
+
+    /// Computes the action for one observation.
+    ///
+    /// The observation has [`PolicyInfo::obs_len`] elements (C order). Bytes are accepted by
+    /// every model (converted to floats for a float model); floats only by float models.
+    /// On the native engine this allocates nothing. Errors on a wrong size or type, a
+    /// non-finite float observation, or a non-finite action.
+    pub fn act<'a>(&mut self, obs: impl Into<Obs<'a>>) -> Result<&[f32]> {
+        let out = self.act_unchecked(obs.into())?;
+        if let Some((index, &value)) = out.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+            return Err(RuntimeError::NonFiniteAction { index, value });
+        }
+        Ok(out)
+    }
+
+    /// `act` without the check of the output (the load-time cross-check compares NaNs too).
+    fn act_unchecked(&mut self, obs: Obs<'_>) -> Result<&[f32]> {
+        let info = &self.model.info;
+        let expected = info.obs_len();
+        let got = match obs {
+            Obs::U8(v) => v.len(),
+            Obs::F32(v) => v.len(),
+        };
+        if got != expected {
+            return Err(RuntimeError::ObservationSize {
+                expected,
+                got,
+                shape: info.input_shape.clone(),
+            });
+        }
+        if let (ElemType::U8, Obs::F32(_)) = (info.input_type, obs) {
+            return Err(RuntimeError::ObservationType {
+                expected: ElemType::U8,
+                got: ElemType::F32,
+            });
+        }
+        if let Obs::F32(v) = obs {
+            if let Some((index, &value)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+                return Err(RuntimeError::NonFiniteObservation { index, value });
+            }
+        }
+        let out: &[f32] = match &mut self.state {
+            State::Native(bufs) => {
+                let program = self
+                    .model
+                    .native
+                    .as_ref()
+                    .expect("native state has a program");
+                let bytes: &[u8] = match (program.input, obs) {
+                    (InputSlot::U8, Obs::U8(b)) => b,
+                    (InputSlot::F32(buf), Obs::F32(f)) => {
+                        bufs.get_mut(buf)[..f.len()].copy_from_slice(f);
+                        &[]
+                    }
+                    (InputSlot::F32(buf), Obs::U8(b)) => {
+                        for (d, &s) in bufs.get_mut(buf).iter_mut().zip(b) {
+                            *d = f32::from(s);
+                        }
+                        &[]
+                    }
+                    (InputSlot::U8, Obs::F32(_)) => unreachable!("refused above"),
+                };
+                program.run(bufs, bytes)
+            }
+            State::Tract { state, out } => {
+                let tract = self
+                    .model
+                    .tract
+                    .as_ref()
+                    .expect("tract state has an engine");
+                let input = match obs {
+                    Obs::U8(b) => tract.input_tensor(Some(b), None),
+                    Obs::F32(f) => tract.input_tensor(None, Some(f)),
+                }
+                .map_err(|e| RuntimeError::Inference(format!("{e:#}")))?;
+                tract
+                    .run(state, input, out)
+                    .map_err(|e| RuntimeError::Inference(format!("{e:#}")))?;
+                out
+            }
+        };
+        Ok(out)
+    }
+
+    /// Runs the native program step by step, calling `each(step_index)` after each step
+    /// (for per-step profiles). `None` when the policy runs on tract.
+    pub fn run_observed(&mut self, bytes: &[u8], each: impl FnMut(usize)) -> Option<()> {
+        let program = self.model.native.as_ref()?;
+        let State::Native(bufs) = &mut self.state else {
+            return None;
+        };
+        program.run_observed(bufs, bytes, each);
+        Some(())
+    }
+}
+
+impl PolicyModel {
+    /// Loads, checks and prepares the policy in `path`.
+    pub fn load(path: &Path, opts: &LoadOptions) -> Result<Arc<PolicyModel>> {
+        let file = ModelFile::read(path)?;
+        let p = || path.to_path_buf();
+        let sig = |what: String| RuntimeError::BadSignature { path: p(), what };
+
+        // What the policy is: from the metadata, or from the caller for a foreign file.
+        let (obs_kind, task, input_shape) = match &file.metadata {
+            Some(meta) => {
+                if let Some(want) = &opts.task {
+                    if *want != meta.task {
+                        return Err(RuntimeError::TaskMismatch {
+                            path: p(),
+                            expected: want.clone(),
+                            found: meta.task.clone(),
+                        });
+                    }
+                }
+                if let Some(want) = opts.obs_kind {
+                    if want != meta.obs_kind {
+                        return Err(RuntimeError::ObsKindMismatch {
+                            path: p(),
+                            expected: want,
+                            found: meta.obs_kind,
+                        });
+                    }
+                }
+                (meta.obs_kind, Some(meta.task.clone()), meta.input_shape())
+            }
+            None => {
+                let kind = opts.obs_kind.or_else(|| model_file::guess_obs_kind(&file.input_dims)).ok_or_else(|| {
+                    sig(format!(
+                        "the file has no d3rq metadata and its input `{}` {} is neither [N, C, H, W] pixels nor [N, S] state; say which observation kind it takes",
+                        file.input_name,
+                        format_dims(&file.input_dims)
+                    ))
+                })?;
+                if file.input_dims.len() != kind.rank() + 1 {
+                    return Err(sig(format!(
+                        "{kind} observations need an input of rank {}, `{}` is {}",
+                        kind.rank() + 1,
+                        file.input_name,
+                        format_dims(&file.input_dims)
+                    )));
+                }
+                if kind == ObsKind::State && file.input_type != ElemType::F32 {
+                    return Err(sig(format!(
+                        "state input `{}` must be float32",
+                        file.input_name
+                    )));
+                }
+                let mut shape = Vec::with_capacity(file.input_dims.len());
+                for (i, d) in file.input_dims.iter().enumerate() {
+                    match (i, d) {
+                        (_, Some(d)) => shape.push(*d),
+                        (0, None) => shape.push(1),
+                        (i, None) => {
+                            return Err(sig(format!(
+                                "input `{}` {} has a symbolic dimension {i}; only the batch dimension may be symbolic",
+                                file.input_name,
+                                format_dims(&file.input_dims)
+                            )))
+                        }
+                    }
+                }
+                (kind, opts.task.clone(), shape)
+            }
+        };
+        if input_shape[0] != 1 {
+            return Err(sig(format!(
+                "input `{}` has a fixed batch of {}; a policy acts on one observation (batch 1 or symbolic)",
+                file.input_name, input_shape[0]
+            )));
+        }
+        let declared_action = match file.output_dims.as_slice() {
+            [b, a] if b.is_none_or(|b| b == 1) => *a,
+            dims => {
+                return Err(sig(format!(
+                    "output `{}` is {}; a policy outputs [1, A] (or [N, A])",
+                    file.output_name,
+                    format_dims(dims)
+                )))
+            }
+        };
+
+        let graph = file.proto.graph.as_ref().expect("checked by ModelFile");
+        let dir = path.parent().and_then(|d| d.to_str());
+        let native = match opts.engine {
+            EngineChoice::Tract => Err("tract engine requested".to_string()),
+            _ => compile::compile(
+                graph,
+                dir,
+                &file.input_name,
+                file.input_type == ElemType::U8,
+                &input_shape,
+                &file.output_name,
+            )
+            .map_err(|compile::Unsupported(m)| m),
+        };
+        if let (EngineChoice::Native, Err(why)) = (opts.engine, &native) {
+            return Err(RuntimeError::Prepare {
+                path: p(),
+                reason: format!("the native engine cannot run this graph: {why}"),
+            });
+        }
+        let need_tract = native.is_err() || opts.verify;
+        let tract = if need_tract {
+            let parsed =
+                tract_onnx::onnx()
+                    .parse(&file.proto, dir)
+                    .map_err(|e| RuntimeError::Prepare {
+                        path: p(),
+                        reason: format!("{e:#}"),
+                    })?;
+            if !parsed.unresolved_inputs.is_empty() {
+                return Err(RuntimeError::Prepare {
+                    path: p(),
+                    reason: format!("unresolved inputs {:?}", parsed.unresolved_inputs),
+                });
+            }
+            Some(
+                TractEngine::new(parsed.model, file.input_type, &input_shape).map_err(|e| {
+                    RuntimeError::Prepare {
+                        path: p(),
+                        reason: format!("{e:#}"),
+                    }
+                })?,
+            )
+        } else {
+            None
+        };
+
+        let action_dim = match &native {
+            Ok(prog) => prog.output.1,
+            Err(_) => {
+                let t = tract.as_ref().expect("built when native failed");
+                let fact = t
+                    .plan()
+                    .model()
+                    .output_fact(0)
+                    .map_err(|e| sig(format!("{e:#}")))?;
+                fact.shape
+                    .as_concrete()
+                    .map(|s| s.iter().product())
+                    .ok_or_else(|| sig("output shape is not fixed".into()))?
+            }
+        };
+        if let Some(a) = declared_action {
+            if a != action_dim {
+                return Err(sig(format!(
+                    "output `{}` declares {a} actions but computes {action_dim}",
+                    file.output_name
+                )));
+            }
+        }
+        if let Some(meta) = &file.metadata {
+            if meta.action_dim() != action_dim {
+                return Err(sig(format!(
+                    "the metadata has {} action bounds but the graph outputs {action_dim} actions",
+                    meta.action_dim()
+                )));
+            }
+        }
+
+        let (engine, native_unavailable, native) = match native {
+            Ok(prog) => (EngineKind::Native, None, Some(prog)),
+            Err(why) => (EngineKind::Tract, Some(why), None),
+        };
+        let model = Arc::new(PolicyModel {
+            info: PolicyInfo {
+                path: p(),
+                input_name: file.input_name.clone(),
+                output_name: file.output_name.clone(),
+                input_type: file.input_type,
+                input_shape,
+                action_dim,
+                obs_kind,
+                task,
+                metadata: file.metadata.clone(),
+                engine,
+                native_unavailable,
+            },
+            native,
+            tract: if engine == EngineKind::Tract || opts.verify {
+                tract
+            } else {
+                None
+            },
+        });
+        if engine == EngineKind::Native && opts.verify && model.tract.is_some() {
+            model.verify_against_tract()?;
+        }
+        Ok(model)
+    }
+
+    /// What the policy is.
+    pub fn info(&self) -> &PolicyInfo {
+        &self.info
+    }
+
+    /// The compiled native program, when the native engine runs this policy.
+    pub fn program(&self) -> Option<&Program> {
+        self.native.as_ref()
+    }
+
+    /// tract's plan, when it was built (tract engine, or verification at load).
+    pub fn tract(&self) -> Option<&TractEngine> {
+        self.tract.as_ref()
+    }
+
+    /// A new policy (its own working memory) sharing this model.
+    pub fn policy(self: &Arc<Self>) -> Result<Policy> {
+        let state = match (&self.native, &self.tract) {
+            (Some(prog), _) => State::Native(prog.buffers()),
+            (None, Some(t)) => State::Tract {
+                state: Box::new(
+                    t.state()
+                        .map_err(|e| RuntimeError::Inference(format!("{e:#}")))?,
+                ),
+                out: Vec::with_capacity(self.info.action_dim),
+            },
+            (None, None) => unreachable!("a model has at least one engine"),
+        };
+        Ok(Policy {
+            model: Arc::clone(self),
+            state,
+        })
+    }
+
+    /// A policy on tract's plan regardless of the chosen engine (for comparisons), when it
+    /// was built.
+    pub fn tract_policy(self: &Arc<Self>) -> Option<Result<Policy>> {
+        let t = self.tract.as_ref()?;
+        Some(
+            t.state()
+                .map(|s| Policy {
+                    model: Arc::clone(self),
+                    state: State::Tract {
+                        state: Box::new(s),
+                        out: Vec::new(),
+                    },
+                })
+                .map_err(|e| RuntimeError::Inference(format!("{e:#}"))),
+        )
+    }
+
+    /// Runs a deterministic pseudo-random observation through both engines.
+    fn verify_against_tract(self: &Arc<Self>) -> Result<()> {
+        let n = self.info.obs_len();
+        let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let (native, reference) = match self.info.input_type {
+            ElemType::U8 => {
+                let obs: Vec<u8> = (0..n).map(|_| (next() >> 56) as u8).collect();
+                (
+                    self.policy()?.act_unchecked(Obs::U8(&obs))?.to_vec(),
+                    self.tract_policy_act(Obs::U8(&obs))?,
+                )
+            }
+            ElemType::F32 => {
+                let obs: Vec<f32> = (0..n)
+                    .map(|_| (next() >> 40) as f32 / (1u64 << 23) as f32 - 1.0)
+                    .collect();
+                (
+                    self.policy()?.act_unchecked(Obs::F32(&obs))?.to_vec(),
+                    self.tract_policy_act(Obs::F32(&obs))?,
+                )
+            }
+        };
+        // Agreement includes agreeing on non-finite values (a NaN model is refused at act).
+        let agree = native.len() == reference.len()
+            && native.iter().zip(&reference).all(|(a, b)| {
+                (a.is_nan() && b.is_nan()) || a == b || (a - b).abs() <= 1e-4 * b.abs().max(1.0)
+            });
+        if !agree {
+            return Err(RuntimeError::Prepare {
+                path: self.info.path.clone(),
+                reason: format!(
+                    "the native engine disagrees with tract on a test observation (native {native:?}, tract {reference:?}); load with the tract engine and report this model"
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    fn tract_policy_act(self: &Arc<Self>, obs: Obs<'_>) -> Result<Vec<f32>> {
+        let mut p = self.tract_policy().expect("verification builds tract")?;
+        Ok(p.act_unchecked(obs)?.to_vec())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shared_parts_are_thread_safe() {
+        fn send_sync<T: Send + Sync>() {}
+        fn send<T: Send>() {}
+        send_sync::<PolicyModel>();
+        send_sync::<Arc<PolicyModel>>();
+        send::<Policy>();
+    }
+}

@@ -1,0 +1,130 @@
+//! The C ABI: the committed header is what cbindgen generates from src/ffi.rs, and a C
+//! program compiled against it and linked with the cdylib reproduces onnxruntime's actions.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn crate_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn generated_header() -> String {
+    let dir = crate_dir();
+    let config =
+        cbindgen::Config::from_file(dir.join("cbindgen.toml")).expect("read cbindgen.toml");
+    let mut out = Vec::new();
+    cbindgen::Builder::new()
+        .with_config(config)
+        .with_src(dir.join("src/ffi.rs"))
+        .generate()
+        .expect("cbindgen generates the header")
+        .write(&mut out);
+    String::from_utf8(out).expect("header is UTF-8")
+}
+
+#[test]
+fn c_header_is_current() {
+    let path = crate_dir().join("include/d3rq_runtime.h");
+    let fresh = generated_header();
+    if std::env::var_os("D3RQ_BLESS").is_some() {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(&path, &fresh).unwrap();
+    }
+    let committed = std::fs::read_to_string(&path).unwrap_or_default();
+    assert!(
+        committed == fresh,
+        "{} is out of date with src/ffi.rs: run `D3RQ_BLESS=1 cargo test -p runtime --test c_abi` and commit it",
+        path.display()
+    );
+}
+
+/// The cdylib cargo built beside this test binary (target/<profile>/deps/libruntime.so).
+fn cdylib() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let deps = exe.parent().unwrap();
+    for dir in [deps, deps.parent().unwrap()] {
+        let lib = dir.join("libruntime.so");
+        if lib.is_file() {
+            return lib;
+        }
+    }
+    panic!(
+        "libruntime.so not found beside {} (the crate builds a cdylib)",
+        exe.display()
+    );
+}
+
+fn compile_c(out: &Path) -> PathBuf {
+    let lib = cdylib();
+    let exe = out.join("act_reference");
+    let status = Command::new(std::env::var("CC").unwrap_or_else(|_| "cc".into()))
+        .arg("-std=c11")
+        .arg("-Wall")
+        .arg("-Werror")
+        .arg("-O2")
+        .arg("-I")
+        .arg(crate_dir().join("include"))
+        .arg(crate_dir().join("examples/c/act_reference.c"))
+        .arg(&lib)
+        .arg(format!("-Wl,-rpath,{}", lib.parent().unwrap().display()))
+        .arg("-lm")
+        .arg("-o")
+        .arg(&exe)
+        .status()
+        .expect("run the C compiler (cc)");
+    assert!(
+        status.success(),
+        "compiling examples/c/act_reference.c failed"
+    );
+    exe
+}
+
+#[test]
+fn c_program_reproduces_onnxruntime() {
+    let tmp = std::env::temp_dir().join(format!("d3rq-c-abi-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let exe = compile_c(&tmp);
+    let dir = common::reference_dir();
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
+    for m in manifest.as_array().unwrap() {
+        let f = |k: &str| dir.join(m[k].as_str().unwrap());
+        let count = m["observations_shape"][0].as_u64().unwrap().to_string();
+        let run = Command::new(&exe)
+            .arg(f("model"))
+            .arg(f("observations"))
+            .arg(&count)
+            .arg(f("expected"))
+            .output()
+            .expect("run the C program");
+        let stdout = String::from_utf8_lossy(&run.stdout);
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert!(
+            run.status.success(),
+            "{}: C program failed ({:?})\n{stdout}\n{stderr}",
+            f("model").display(),
+            run.status
+        );
+        assert!(stdout.contains("max abs difference"), "{stdout}");
+    }
+    // The comparison can fail: a tolerance of zero with a deliberately wrong expectation file
+    // (the other model's outputs) must be reported as a mismatch, exit code 1.
+    let a = &manifest[0];
+    let b = &manifest[1];
+    let wrong = Command::new(&exe)
+        .arg(dir.join(a["model"].as_str().unwrap()))
+        .arg(dir.join(a["observations"].as_str().unwrap()))
+        .arg("1")
+        .arg(dir.join(b["expected"].as_str().unwrap()))
+        .arg("0")
+        .status()
+        .unwrap();
+    assert_eq!(
+        wrong.code(),
+        Some(1),
+        "a wrong expectation must fail the comparison"
+    );
+    let _ = std::fs::remove_dir_all(&tmp);
+}
