@@ -19,7 +19,8 @@ mod fields;
 
 use std::path::{Path, PathBuf};
 
-use dmc::models::{default_xml_dir, SuiteModel};
+use dmc::env::default_xml_dir;
+use dmc::models::SuiteModel;
 use mujoco::Model;
 
 use compare::{compare_models, Report, TOLERANCE};

@@ -203,13 +203,9 @@ impl SuiteModel {
     }
 }
 
-/// The workspace's own `xml/` folder, as found at build time.
-pub fn default_xml_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../xml")
-}
-
 #[cfg(test)]
 mod tests {
+    use crate::env::default_xml_dir;
     use super::*;
 
     fn template(name: &str) -> String {
