@@ -205,8 +205,8 @@ impl SuiteModel {
 
 #[cfg(test)]
 mod tests {
-    use crate::env::default_xml_dir;
     use super::*;
+    use crate::env::default_xml_dir;
 
     fn template(name: &str) -> String {
         std::fs::read_to_string(default_xml_dir().join(name)).unwrap()
