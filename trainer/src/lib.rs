@@ -11,9 +11,12 @@
 
 pub mod agent;
 pub mod augment;
+pub mod checkpoint;
 pub mod config;
+pub mod container;
 pub mod device;
 pub mod distributional;
+pub mod fsio;
 pub mod nets;
 pub mod optim;
 pub mod replay;

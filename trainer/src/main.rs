@@ -20,6 +20,9 @@ struct Cli {
 enum Command {
     /// Print the resolved configuration (defaults, overlays, file, --set, flags) as TOML.
     Config(ConfigArgs),
+    /// Time one full update (batch 256, pixels by default) per compute variant, optionally
+    /// against PyTorch in the same run.
+    BenchUpdate(cli::bench_update::BenchArgs),
 }
 
 fn main() -> Result<()> {
@@ -29,6 +32,7 @@ fn main() -> Result<()> {
             let config = Config::resolve(&args.layers())?;
             print!("{}", config.to_toml());
         }
+        Command::BenchUpdate(args) => cli::bench_update::run(args)?,
     }
     Ok(())
 }

@@ -1,3 +1,4 @@
 //! Subcommands of the `trainer` binary.
 
+pub mod bench_update;
 pub mod config_args;

@@ -7,10 +7,12 @@
 //! `frame_stack − 1` observations before it and the `n` after it.
 
 mod episode;
+mod persist;
 mod prefetch;
 mod sample;
 
 pub use episode::{Episode, EpisodeShapeError, ObsRef};
+pub use persist::REPLAY_FILE;
 pub use prefetch::{PrefetchError, Prefetcher, Prepared};
 pub use sample::{BatchObs, HostBatch, SampleError};
 

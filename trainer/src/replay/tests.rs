@@ -323,3 +323,33 @@ fn prefetcher_reports_conversion_errors() {
         Err(PrefetchError::Timeout(..))
     ));
 }
+
+#[test]
+fn saved_replay_loads_identically_and_damage_is_reported() {
+    let mut replay = Replay::new(PIX, 2, 16, 2, 0.9);
+    replay
+        .add_episode(&pixel_episode(1, &[1.0, 2.0, 3.0], &[1.0, 0.5, 1.0]))
+        .unwrap();
+    replay
+        .add_episode(&pixel_episode(2, &[4.0; 9], &[1.0; 9]))
+        .unwrap(); // wraps
+    let dir = std::env::temp_dir().join(format!("d3rq-replay-{}", std::process::id()));
+    let path = dir.join(REPLAY_FILE);
+    replay.save(&path).unwrap();
+    let back = Replay::load(&path, PIX, 2).unwrap();
+    let a = replay.sample(32, true, &mut Rng::new(1)).unwrap();
+    let b = back.sample(32, true, &mut Rng::new(1)).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(back.steps_added(), 12);
+    assert!(Replay::load(&path, PIX, 3)
+        .unwrap_err()
+        .to_string()
+        .contains("3"));
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::write(&path, &bytes[..bytes.len() - 3]).unwrap();
+    assert!(Replay::load(&path, PIX, 2)
+        .unwrap_err()
+        .to_string()
+        .contains("truncated"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,0 +1,236 @@
+"""Bench-only: the D3rQ update of trainer/src/agent/mod.rs written in PyTorch 2.11, timed the same
+way (one update per iteration, critic loss read back each time). Run by `trainer bench-update
+--pytorch PYTHON`, which prints both in one table; not part of the product or of `cargo test`.
+
+Formulation identical to the Rust agent: DrQ-v2 networks with both critic heads as batched
+matmuls, C51 projection, per-sample lower-mean target head, per-sample min in the actor loss,
+gradients taken with torch.autograd.grad w.r.t. exactly the parameters each optimiser steps
+(the actor loss does not fill the critic's .grad), Adam(lr 1e-4), EMA τ = 0.01. Variants:
+f32, bf16 (encoder under torch.autocast('cpu'/'cuda', bfloat16)), and -cl (channels-last).
+"""
+import argparse
+import json
+import math
+import statistics
+import time
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+
+class DenseParallel(nn.Module):
+    def __init__(self, heads, inputs, outputs):
+        super().__init__()
+        w = torch.stack([nn.init.orthogonal_(torch.empty(outputs, inputs)).t() for _ in range(heads)])
+        self.weight = nn.Parameter(w.contiguous())
+        self.bias = nn.Parameter(torch.zeros(heads, 1, outputs))
+
+    def forward(self, x):
+        return torch.matmul(x, self.weight) + self.bias
+
+
+def weight_init(m):
+    if isinstance(m, nn.Linear):
+        nn.init.orthogonal_(m.weight.data)
+        m.bias.data.fill_(0.0)
+    elif isinstance(m, nn.Conv2d):
+        nn.init.orthogonal_(m.weight.data, nn.init.calculate_gain("relu"))
+        m.bias.data.fill_(0.0)
+
+
+class Encoder(nn.Module):
+    def __init__(self, c):
+        super().__init__()
+        self.convnet = nn.Sequential(
+            nn.Conv2d(c, 32, 3, stride=2), nn.ReLU(),
+            nn.Conv2d(32, 32, 3, stride=1), nn.ReLU(),
+            nn.Conv2d(32, 32, 3, stride=1), nn.ReLU(),
+            nn.Conv2d(32, 32, 3, stride=1), nn.ReLU())
+        self.apply(weight_init)
+
+    def forward(self, obs):
+        h = self.convnet(obs / 255.0 - 0.5)
+        return h.reshape(h.shape[0], -1)
+
+
+class Actor(nn.Module):
+    def __init__(self, repr_dim, a, feature, hidden):
+        super().__init__()
+        self.trunk = nn.Sequential(nn.Linear(repr_dim, feature), nn.LayerNorm(feature), nn.Tanh())
+        self.policy = nn.Sequential(nn.Linear(feature, hidden), nn.ReLU(inplace=True),
+                                    nn.Linear(hidden, hidden), nn.ReLU(inplace=True),
+                                    nn.Linear(hidden, a))
+        self.apply(weight_init)
+
+    def forward(self, h):
+        return torch.tanh(self.policy(self.trunk(h)))
+
+
+class Critic(nn.Module):
+    def __init__(self, repr_dim, a, feature, hidden, outputs):
+        super().__init__()
+        self.trunk = nn.Sequential(nn.Linear(repr_dim, feature), nn.LayerNorm(feature), nn.Tanh())
+        self.heads = nn.Sequential(DenseParallel(2, feature + a, hidden), nn.ReLU(inplace=True),
+                                   DenseParallel(2, hidden, hidden), nn.ReLU(inplace=True),
+                                   DenseParallel(2, hidden, outputs))
+        self.trunk.apply(weight_init)
+
+    def forward(self, h, a):
+        return self.heads(torch.cat([self.trunk(h), a], dim=-1))
+
+
+def noisy_action(mu, noise, std, clip):
+    x = mu + (noise * std).clamp(-clip, clip)
+    return x - x.detach() + x.detach().clamp(-1.0, 1.0)
+
+
+def project(probs, reward, discount, atoms, v_min, v_max, n):
+    delta = (v_max - v_min) / (n - 1)
+    tz = (reward.view(-1, 1) + discount.view(-1, 1) * atoms.view(1, -1)).clamp(v_min, v_max)
+    b = ((tz - v_min) / delta).clamp(0, n - 1)
+    lower, upper = b.floor(), b.ceil()
+    wu = b - lower
+    out = torch.zeros_like(probs)
+    out.scatter_add_(1, lower.long(), probs * (1.0 - wu))
+    out.scatter_add_(1, upper.long(), probs * wu)
+    return out
+
+
+class Agent:
+    def __init__(self, obs_shape, a, distributional, device, bf16, channels_last, pixels):
+        self.pixels, self.bf16, self.cl, self.device = pixels, bf16, channels_last, device
+        self.distributional = distributional
+        self.v_min, self.v_max, self.n = 0.0, 200.0, 51
+        if pixels:
+            self.encoder = Encoder(obs_shape[0]).to(device)
+            if channels_last:
+                self.encoder = self.encoder.to(memory_format=torch.channels_last)
+            repr_dim = 32 * 35 * 35
+        else:
+            self.encoder = None
+            repr_dim = obs_shape[0]
+        out = self.n if distributional else 1
+        self.actor = Actor(repr_dim, a, 50, 1024).to(device)
+        self.critic = Critic(repr_dim, a, 50, 1024, out).to(device)
+        self.target = Critic(repr_dim, a, 50, 1024, out).to(device)
+        self.target.load_state_dict(self.critic.state_dict())
+        for p in self.target.parameters():
+            p.requires_grad_(False)
+        self.enc_params = list(self.encoder.parameters()) if pixels else []
+        self.enc_opt = torch.optim.Adam(self.enc_params, lr=1e-4) if pixels else None
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=1e-4)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=1e-4)
+        self.atoms = torch.linspace(self.v_min, self.v_max, self.n, device=device)
+
+    def encode(self, obs):
+        if not self.pixels:
+            return obs
+        x = obs.float()
+        if self.cl:
+            x = x.contiguous(memory_format=torch.channels_last)
+        if self.bf16:
+            with torch.autocast(self.device.type, dtype=torch.bfloat16):
+                return self.encoder(x).float()
+        return self.encoder(x)
+
+    def values(self, out):
+        if self.distributional:
+            return (out.softmax(-1) * self.atoms).sum(-1)
+        return out.squeeze(-1)
+
+    def update(self, batch, std, clip=0.2, tau=0.01):
+        obs, action, reward, discount, next_obs, tnoise, anoise = batch
+        h = self.encode(obs)
+        with torch.no_grad():
+            hn = self.encode(next_obs)
+            an = noisy_action(self.actor(hn), tnoise, std, clip)
+            out = self.target(hn, an)
+            if self.distributional:
+                p = out.softmax(-1)
+                means = (p * self.atoms).sum(-1)
+                chosen = torch.where((means[0] <= means[1]).unsqueeze(-1), p[0], p[1])
+                target = project(chosen, reward, discount, self.atoms, self.v_min, self.v_max, self.n)
+            else:
+                target = reward + discount * out.squeeze(-1).amin(0)
+        out = self.critic(h, action)
+        if self.distributional:
+            closs = -(target.unsqueeze(0) * out.log_softmax(-1)).sum(-1).sum(0).mean()
+        else:
+            closs = (out.squeeze(-1) - target.unsqueeze(0)).square().sum(0).mean()
+        params = self.enc_params + list(self.critic.parameters())
+        grads = torch.autograd.grad(closs, params)
+        for p, g in zip(params, grads):
+            p.grad = g
+        if self.enc_opt is not None:
+            self.enc_opt.step()
+        self.critic_opt.step()
+
+        h = h.detach()
+        a = noisy_action(self.actor(h), anoise, std, clip)
+        aloss = -self.values(self.critic(h, a)).amin(0).mean()
+        aparams = list(self.actor.parameters())
+        for p, g in zip(aparams, torch.autograd.grad(aloss, aparams)):
+            p.grad = g
+        self.actor_opt.step()
+
+        with torch.no_grad():
+            for t, o in zip(self.target.parameters(), self.critic.parameters()):
+                t.lerp_(o, tau)
+        return closs
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--batch", type=int, default=256)
+    ap.add_argument("--iters", type=int, default=15)
+    ap.add_argument("--warmup", type=int, default=3)
+    ap.add_argument("--obs", default="pixels")
+    ap.add_argument("--critic", default="distributional")
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--threads", type=int, default=0)
+    ap.add_argument("--variants", default="f32,bf16,f32-cl,bf16-cl")
+    args = ap.parse_args()
+    if args.threads > 0:
+        torch.set_num_threads(args.threads)
+    device = torch.device(args.device)
+    pixels = args.obs == "pixels"
+    obs_shape = (9, 84, 84) if pixels else (5,)
+    b, a = args.batch, 1
+    print(f"pytorch {torch.__version__}, {torch.get_num_threads()} threads, device {device}", flush=True)
+    for variant in [v.strip() for v in args.variants.split(",") if v.strip()]:
+        if not pixels and variant != "f32":
+            continue
+        torch.manual_seed(0)
+        agent = Agent(obs_shape, a, args.critic == "distributional", device,
+                      variant.startswith("bf16"), variant.endswith("-cl"), pixels)
+
+        def make_batch():
+            if pixels:
+                o = torch.randint(0, 256, (b,) + obs_shape, dtype=torch.uint8, device=device)
+                n = torch.randint(0, 256, (b,) + obs_shape, dtype=torch.uint8, device=device)
+            else:
+                o = torch.randn((b,) + obs_shape, device=device)
+                n = torch.randn((b,) + obs_shape, device=device)
+            return (o, torch.rand(b, a, device=device) * 2 - 1, torch.rand(b, device=device),
+                    torch.full((b,), 0.99 ** 3, device=device), n,
+                    torch.randn(b, a, device=device), torch.randn(b, a, device=device))
+
+        batches = [make_batch(), make_batch()]
+        times, loss = [], math.nan
+        for i in range(args.warmup + args.iters):
+            if device.type == "cuda":
+                torch.cuda.synchronize()
+            t0 = time.perf_counter()
+            loss = agent.update(batches[i % 2], 0.5).item()
+            if i >= args.warmup:
+                times.append((time.perf_counter() - t0) * 1e3)
+        times.sort()
+        pick = lambda q: times[round((len(times) - 1) * q)]
+        print("RESULT " + json.dumps({"variant": variant, "median_ms": statistics.median(times),
+                                      "p10_ms": pick(0.1), "p90_ms": pick(0.9),
+                                      "final_loss": loss}), flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,174 @@
+//! Saving and loading the whole replay (`--save-replay`), as a [`container`](crate::container)
+//! file: JSON metadata, then the raw little-endian arrays.
+
+use std::io::Write;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::{ObsLayout, Replay};
+use crate::container::{self, ContainerError, PayloadReader, REPLAY};
+use crate::fsio::WriteError;
+
+/// File name of the saved replay inside a run directory.
+pub const REPLAY_FILE: &str = "replay.d3rq";
+
+#[derive(Debug, Serialize, Deserialize)]
+enum LayoutMeta {
+    Pixels {
+        stack: usize,
+        height: usize,
+        width: usize,
+    },
+    State {
+        dim: usize,
+    },
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct Meta {
+    layout: LayoutMeta,
+    action_dim: usize,
+    capacity: usize,
+    nstep: usize,
+    discount: f32,
+    head: usize,
+    written: usize,
+    episodes_added: u64,
+    steps_added: u64,
+}
+
+fn write_f32s(w: &mut dyn Write, v: &[f32]) -> std::io::Result<()> {
+    // Chunked so the byte copy stays small whatever the replay's size.
+    for chunk in v.chunks(1 << 16) {
+        let bytes: Vec<u8> = chunk.iter().flat_map(|x| x.to_le_bytes()).collect();
+        w.write_all(&bytes)?;
+    }
+    Ok(())
+}
+
+fn read_f32s(r: &mut PayloadReader, v: &mut [f32]) -> Result<(), ContainerError> {
+    let mut buf = vec![0u8; 4 << 16];
+    for chunk in v.chunks_mut(1 << 16) {
+        let bytes = &mut buf[..chunk.len() * 4];
+        r.read_exact(bytes)?;
+        for (x, b) in chunk.iter_mut().zip(bytes.chunks_exact(4)) {
+            *x = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        }
+    }
+    Ok(())
+}
+
+impl Replay {
+    /// Writes the replay to `path` atomically.
+    pub fn save(&self, path: &Path) -> Result<(), WriteError> {
+        let layout = match self.layout {
+            ObsLayout::Pixels {
+                stack,
+                height,
+                width,
+            } => LayoutMeta::Pixels {
+                stack,
+                height,
+                width,
+            },
+            ObsLayout::State { dim } => LayoutMeta::State { dim },
+        };
+        let meta = Meta {
+            layout,
+            action_dim: self.action_dim,
+            capacity: self.capacity,
+            nstep: self.nstep,
+            discount: self.discount,
+            head: self.head,
+            written: self.written,
+            episodes_added: self.episodes_added,
+            steps_added: self.steps_added,
+        };
+        let meta = serde_json::to_vec(&meta).map_err(|e| WriteError {
+            path: path.to_path_buf(),
+            source: std::io::Error::other(e),
+        })?;
+        container::write(path, REPLAY, |w| {
+            w.write_all(&(meta.len() as u64).to_le_bytes())?;
+            w.write_all(&meta)?;
+            w.write_all(&self.frames)?;
+            write_f32s(w, &self.states)?;
+            write_f32s(w, &self.actions)?;
+            write_f32s(w, &self.rewards)?;
+            write_f32s(w, &self.discounts)?;
+            let ids: Vec<u8> = self
+                .episode_of
+                .iter()
+                .flat_map(|x| x.to_le_bytes())
+                .collect();
+            w.write_all(&ids)?;
+            let steps: Vec<u8> = self.step_of.iter().flat_map(|x| x.to_le_bytes()).collect();
+            w.write_all(&steps)
+        })
+    }
+
+    /// Reads a replay saved by [`Replay::save`], checking it matches `layout` and `action_dim`.
+    pub fn load(
+        path: &Path,
+        layout: ObsLayout,
+        action_dim: usize,
+    ) -> Result<Replay, ContainerError> {
+        let mut r = PayloadReader::open(path, REPLAY)?;
+        let mut len = [0u8; 8];
+        r.read_exact(&mut len)?;
+        let meta_len = u64::from_le_bytes(len);
+        if meta_len > r.remaining() {
+            return Err(r.payload_error(format!("metadata length {meta_len} exceeds the payload")));
+        }
+        let mut meta = vec![0u8; meta_len as usize];
+        r.read_exact(&mut meta)?;
+        let meta: Meta =
+            serde_json::from_slice(&meta).map_err(|e| r.payload_error(format!("metadata: {e}")))?;
+        let saved_layout = match meta.layout {
+            LayoutMeta::Pixels {
+                stack,
+                height,
+                width,
+            } => ObsLayout::Pixels {
+                stack,
+                height,
+                width,
+            },
+            LayoutMeta::State { dim } => ObsLayout::State { dim },
+        };
+        if saved_layout != layout || meta.action_dim != action_dim {
+            return Err(r.payload_error(format!(
+                "saved for observations {saved_layout:?} and {} actions, this run has {layout:?} and {action_dim}",
+                meta.action_dim
+            )));
+        }
+        let mut replay = Replay::new(layout, action_dim, meta.capacity, meta.nstep, meta.discount);
+        r.read_exact(&mut replay.frames)?;
+        read_f32s(&mut r, &mut replay.states)?;
+        read_f32s(&mut r, &mut replay.actions)?;
+        read_f32s(&mut r, &mut replay.rewards)?;
+        read_f32s(&mut r, &mut replay.discounts)?;
+        let mut ids = vec![0u8; 8 * meta.capacity];
+        r.read_exact(&mut ids)?;
+        for (x, b) in replay.episode_of.iter_mut().zip(ids.chunks_exact(8)) {
+            let mut a = [0u8; 8];
+            a.copy_from_slice(b);
+            *x = u64::from_le_bytes(a);
+        }
+        let mut steps = vec![0u8; 4 * meta.capacity];
+        r.read_exact(&mut steps)?;
+        for (x, b) in replay.step_of.iter_mut().zip(steps.chunks_exact(4)) {
+            *x = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        }
+        if meta.head >= meta.capacity || meta.written > meta.capacity {
+            return Err(r.payload_error("write position outside the capacity".into()));
+        }
+        replay.head = meta.head;
+        replay.written = meta.written;
+        replay.episodes_added = meta.episodes_added;
+        replay.steps_added = meta.steps_added;
+        r.finish()?;
+        Ok(replay)
+    }
+}
