@@ -11,7 +11,7 @@ use tract_onnx::prelude::*;
 pub struct Args {
     #[command(flatten)]
     model: ModelArgs,
-    /// Runs to average over.
+    /// Runs to take the per-step medians over.
     #[arg(long, default_value_t = 1000)]
     runs: usize,
 }
@@ -31,16 +31,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let rows: Vec<(String, f64)> = match policy.info().engine {
         EngineKind::Native => {
             let program = model.program().expect("native program");
-            let mut per = vec![0.0f64; program.steps.len()];
+            let mut per = vec![Vec::with_capacity(args.runs); program.steps.len()];
             for _ in 0..args.runs {
                 let mut t = Instant::now();
                 policy.run_observed(&bytes, |i| {
                     let now = Instant::now();
-                    per[i] += (now - t).as_secs_f64();
+                    per[i].push((now - t).as_secs_f64());
                     t = now;
                 });
             }
-            program.labels.iter().cloned().zip(per).collect()
+            program.labels.iter().cloned().zip(per.into_iter().map(median)).collect()
         }
         EngineKind::Tract => {
             let tract = model.tract().expect("tract engine");
@@ -70,18 +70,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     };
     let total: f64 = rows.iter().map(|r| r.1).sum();
+    println!("median per step over {} runs", args.runs);
     println!("{:>9} {:>6}  step", "ms", "share");
     for (name, t) in rows.iter().filter(|r| r.1 / total > 0.001) {
-        println!(
-            "{:>9.4} {:>5.1}%  {name}",
-            t / args.runs as f64 * 1e3,
-            100.0 * t / total
-        );
+        println!("{:>9.4} {:>5.1}%  {name}", t * 1e3, 100.0 * t / total);
     }
-    println!(
-        "{:>9.4} {:>5.1}%  total",
-        total / args.runs as f64 * 1e3,
-        100.0
-    );
+    println!("{:>9.4} {:>5.1}%  sum of medians", total * 1e3, 100.0);
     Ok(())
+}
+
+/// Median of per-run seconds (0 for a step that never ran). Medians, not means: a run
+/// preempted by another process lands in one step's tail instead of every average.
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
 }
