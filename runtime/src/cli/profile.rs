@@ -40,7 +40,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     t = now;
                 });
             }
-            program.labels.iter().cloned().zip(per.into_iter().map(median)).collect()
+            program
+                .labels
+                .iter()
+                .cloned()
+                .zip(per.into_iter().map(median))
+                .collect()
         }
         EngineKind::Tract => {
             let tract = model.tract().expect("tract engine");

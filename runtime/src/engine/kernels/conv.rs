@@ -53,6 +53,17 @@ impl ConvGeometry {
         taps
     }
 
+    /// Input offset of each kernel position (ky, kx), channel 0.
+    pub fn window_offsets(&self) -> Vec<usize> {
+        let (_, ys, xs) = self.in_strides;
+        (0..self.kernel.0)
+            .flat_map(|ky| {
+                (0..self.kernel.1)
+                    .map(move |kx| ky * self.dilation.0 * ys + kx * self.dilation.1 * xs)
+            })
+            .collect()
+    }
+
     /// Number of floats the output occupies.
     pub fn out_len(&self) -> usize {
         self.out_hw.0 * self.out_hw.1 * self.cout_pad
@@ -71,6 +82,8 @@ pub struct PackedConv {
     pub bias: Vec<f32>,
     /// Input offset of each tap.
     pub taps: Vec<isize>,
+    /// Input offset of each kernel position (the taps without the channel).
+    pub window: Vec<usize>,
     /// Applied to the output.
     pub act: Activation,
 }
@@ -97,11 +110,13 @@ impl PackedConv {
             b[..geom.cout].copy_from_slice(bias);
         }
         let taps = geom.tap_offsets();
+        let window = geom.window_offsets();
         PackedConv {
             geom,
             weights,
             bias: b,
             taps,
+            window,
             act: Activation::None,
         }
     }
@@ -209,7 +224,9 @@ mod avx512 {
                     let args = Block {
                         inp: input.as_ptr().add(oy * g.stride.0 * ys + xs0 * pix_stride),
                         pix_stride,
-                        taps: &conv.taps,
+                        window: &conv.window,
+                        cin: g.cin,
+                        chan_stride: g.in_strides.0,
                         w: conv.weights.as_ptr().add(c0 * 16),
                         w_stride: g.cout_pad,
                         bias: conv.bias.as_ptr().add(c0 * 16),
@@ -233,7 +250,9 @@ mod avx512 {
     struct Block<'a> {
         inp: *const f32,
         pix_stride: usize,
-        taps: &'a [isize],
+        window: &'a [usize],
+        cin: usize,
+        chan_stride: usize,
         w: *const f32,
         w_stride: usize,
         bias: *const f32,
@@ -285,20 +304,25 @@ mod avx512 {
         for p in 1..P {
             acc[p] = acc[0];
         }
+        // Taps in weight order (ky, kx, ci): one pointer walks the channels of each kernel
+        // position, so every broadcast address is that pointer plus a constant.
         let mut w = a.w;
-        for &off in a.taps {
-            let x = a.inp.offset(off);
-            let mut wv = [_mm512_setzero_ps(); CB];
-            for (j, v) in wv.iter_mut().enumerate() {
-                *v = _mm512_loadu_ps(w.add(16 * j));
-            }
-            for (p, acc_p) in acc.iter_mut().enumerate() {
-                let xb = _mm512_set1_ps(*x.add(p * ps));
-                for j in 0..CB {
-                    acc_p[j] = _mm512_fmadd_ps(xb, wv[j], acc_p[j]);
+        for &off in a.window {
+            let mut x = a.inp.add(off);
+            for _ in 0..a.cin {
+                let mut wv = [_mm512_setzero_ps(); CB];
+                for (j, v) in wv.iter_mut().enumerate() {
+                    *v = _mm512_loadu_ps(w.add(16 * j));
                 }
+                for (p, acc_p) in acc.iter_mut().enumerate() {
+                    let xb = _mm512_set1_ps(*x.add(p * ps));
+                    for j in 0..CB {
+                        acc_p[j] = _mm512_fmadd_ps(xb, wv[j], acc_p[j]);
+                    }
+                }
+                x = x.add(a.chan_stride);
+                w = w.add(a.w_stride);
             }
-            w = w.add(a.w_stride);
         }
         let zero = _mm512_setzero_ps();
         for (p, acc_p) in acc.iter().enumerate() {
