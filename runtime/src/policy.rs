@@ -485,8 +485,13 @@ impl PolicyModel {
                 None
             },
         });
-        if engine == EngineKind::Native && opts.verify && model.tract.is_some() {
+        let mut model = model;
+        if engine == EngineKind::Native && model.tract.is_some() {
             model.verify_against_tract()?;
+            // The check is done: do not keep a second copy of the weights in memory.
+            if let Some(m) = Arc::get_mut(&mut model) {
+                m.tract = None;
+            }
         }
         Ok(model)
     }
@@ -501,7 +506,7 @@ impl PolicyModel {
         self.native.as_ref()
     }
 
-    /// tract's plan, when it was built (tract engine, or verification at load).
+    /// tract's plan, when the tract engine runs this policy.
     pub fn tract(&self) -> Option<&TractEngine> {
         self.tract.as_ref()
     }
@@ -525,8 +530,8 @@ impl PolicyModel {
         })
     }
 
-    /// A policy on tract's plan regardless of the chosen engine (for comparisons), when it
-    /// was built.
+    /// A policy on tract's plan, when the model has one (the tract engine, or during the
+    /// load-time check).
     pub fn tract_policy(self: &Arc<Self>) -> Option<Result<Policy>> {
         let t = self.tract.as_ref()?;
         Some(

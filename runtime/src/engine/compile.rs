@@ -147,7 +147,6 @@ fn describe(s: &Step) -> String {
         Step::Unary { op, grid, .. } => format!("{op:?} x{}", grid.rows * grid.cols),
         Step::BinaryConst { op, grid, .. } => format!("{op:?} const x{}", grid.rows * grid.cols),
         Step::Binary { op, len, .. } => format!("{op:?} x{len}"),
-        Step::Copy { len, .. } => format!("copy x{len}"),
         Step::Pad { chw, .. } => format!("pad {chw:?}"),
         Step::Conv { conv, .. } => {
             let g = &conv.geom;
@@ -494,23 +493,6 @@ impl Compiler {
         }
     }
 
-    /// A buffer to write `out` into from `src`: `src`'s own when this is its last use,
-    /// else a copy.
-    fn writable(&mut self, src: &str) -> R<BufId> {
-        let (buf, grid) = self.grid_of(src)?;
-        if self.is_last_use(src) {
-            self.planner.retain(buf);
-            return Ok(buf);
-        }
-        let dst = self.planner.take(grid.span());
-        self.push(Step::Copy {
-            src: buf,
-            dst,
-            len: grid.span(),
-        });
-        Ok(dst)
-    }
-
     fn unary(&mut self, n: &pb::NodeProto, out: &str, op: Unary) -> R<()> {
         let src = n.input[0].as_str();
         let v = self.val(src)?.clone();
@@ -649,14 +631,21 @@ impl Compiler {
                 }
             }
         };
-        let dst = self.writable(dyn_name)?;
-        let (_, grid) = self.grid_of(dyn_name)?;
+        let (src, grid) = self.grid_of(dyn_name)?;
+        let dst = if self.is_last_use(dyn_name) {
+            self.planner.retain(src);
+            src
+        } else {
+            // Out of place; a channels-last destination's padding lanes are never read.
+            self.planner.take(grid.span())
+        };
         let layout = match self.val(dyn_name)? {
             Val::Buf { layout, .. } => *layout,
             _ => Layout::Plain,
         };
         self.push(Step::BinaryConst {
-            buf: dst,
+            src,
+            dst,
             grid,
             op,
             k: operand,

@@ -27,10 +27,12 @@ pub enum Step {
         /// Operation.
         op: Unary,
     },
-    /// `buf = op(buf, k)` in place.
+    /// `dst = op(src, k)`, in place when `src == dst`.
     BinaryConst {
-        /// Buffer.
-        buf: BufId,
+        /// Input.
+        src: BufId,
+        /// Output (may equal `src`).
+        dst: BufId,
         /// Region.
         grid: Grid,
         /// Operation.
@@ -52,15 +54,6 @@ pub enum Step {
         len: usize,
         /// Operation.
         op: Binary,
-    },
-    /// `dst[..len] = src[..len]`.
-    Copy {
-        /// Input.
-        src: BufId,
-        /// Output.
-        dst: BufId,
-        /// Elements.
-        len: usize,
     },
     /// Zero-padded channels-last copy of a planar or channels-last image.
     Pad {
@@ -196,21 +189,23 @@ fn run_step(step: &Step, bufs: &mut Buffers, bytes: &[u8]) {
             }
         }
         Step::BinaryConst {
-            buf,
+            src,
+            dst,
             grid,
             op,
             k,
             const_left,
         } => {
-            ew::binary_const_in_place(*op, k, *const_left, *grid, bufs.get_mut(*buf));
+            if src == dst {
+                ew::binary_const_in_place(*op, k, *const_left, *grid, bufs.get_mut(*dst));
+            } else {
+                let (s, d) = bufs.src_dst(*src, *dst);
+                ew::binary_const(*op, k, *const_left, *grid, s, d);
+            }
         }
         Step::Binary { a, b, dst, len, op } => {
             let (a, b, d) = bufs.two_src_dst(*a, *b, *dst);
             ew::binary(*op, &a[..*len], &b[..*len], &mut d[..*len]);
-        }
-        Step::Copy { src, dst, len } => {
-            let (s, d) = bufs.src_dst(*src, *dst);
-            d[..*len].copy_from_slice(&s[..*len]);
         }
         Step::Pad {
             src,

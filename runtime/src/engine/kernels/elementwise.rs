@@ -186,6 +186,29 @@ pub fn binary_const_in_place(
     }
 }
 
+/// `dst = op(src, k)` (or `op(k, src)` when `const_left`) over `grid`.
+pub fn binary_const(
+    op: Binary,
+    k: &ConstOperand,
+    const_left: bool,
+    grid: Grid,
+    src: &[f32],
+    dst: &mut [f32],
+) {
+    for r in 0..grid.rows {
+        let s = &src[r * grid.stride..][..grid.cols];
+        let d = &mut dst[r * grid.stride..][..grid.cols];
+        for (c, (d, &x)) in d.iter_mut().zip(s).enumerate() {
+            let kv = k.at(r, c, grid.cols);
+            *d = if const_left {
+                op.eval(kv, x)
+            } else {
+                op.eval(x, kv)
+            };
+        }
+    }
+}
+
 /// `dst = op(a, b)`, element by element, all contiguous.
 pub fn binary(op: Binary, a: &[f32], b: &[f32], dst: &mut [f32]) {
     for ((d, &a), &b) in dst.iter_mut().zip(a).zip(b) {
