@@ -132,7 +132,8 @@ impl PixelEnv {
     /// fills the whole stack.
     pub fn reset(&mut self, seed: Option<u32>) -> Result<AgentStep<'_, u8>> {
         self.env.reset(seed)?;
-        self.render_newest()?;
+        self.render_frame()?;
+        self.transpose_into_newest();
         let newest = self.newest;
         for i in 0..self.frames.len() {
             if i != newest {
@@ -150,15 +151,12 @@ impl PixelEnv {
     }
 
     /// One agent step with `action` in [-1, 1]: `action_repeat` control steps, then one
-    /// frame.
+    /// frame. The same as [`PixelEnv::apply_action`], [`PixelEnv::render_frame`] and
+    /// [`PixelEnv::stack_frame`] in turn.
     pub fn step(&mut self, action: &[f32]) -> Result<AgentStep<'_, u8>> {
-        self.scale
-            .apply(&self.env.name(), action, &mut self.action)?;
-        let (reward, discount, last) =
-            repeat_step(&mut self.env, &self.action, self.options.action_repeat)?;
-        self.newest = (self.newest + 1) % self.frames.len();
-        self.render_newest()?;
-        self.restack();
+        let (reward, discount, last) = self.apply_action(action)?;
+        self.render_frame()?;
+        self.stack_frame();
         Ok(AgentStep {
             observation: &self.stacked,
             reward,
@@ -167,10 +165,31 @@ impl PixelEnv {
         })
     }
 
-    /// Renders the current state into the newest slot, converting HWC to CHW.
-    fn render_newest(&mut self) -> Result<()> {
+    /// The physics half of a step: `action_repeat` control steps of `action` (in
+    /// [-1, 1]); returns the summed reward, the discount and whether the episode ended.
+    /// The observation is stale until [`PixelEnv::render_frame`] and
+    /// [`PixelEnv::stack_frame`] run (a control loop times the three apart).
+    pub fn apply_action(&mut self, action: &[f32]) -> Result<(f64, f64, bool)> {
+        self.scale
+            .apply(&self.env.name(), action, &mut self.action)?;
+        repeat_step(&mut self.env, &self.action, self.options.action_repeat)
+    }
+
+    /// Renders the current state into [`PixelEnv::newest_rgb`] (RGB, rows top first).
+    pub fn render_frame(&mut self) -> Result<()> {
         let data = self.env.physics_mut().data_mut();
-        self.renderer.render(data, self.camera, &mut self.rgb)?;
+        Ok(self.renderer.render(data, self.camera, &mut self.rgb)?)
+    }
+
+    /// Pushes the rendered frame onto the stack (channels first, oldest first).
+    pub fn stack_frame(&mut self) {
+        self.newest = (self.newest + 1) % self.frames.len();
+        self.transpose_into_newest();
+        self.restack();
+    }
+
+    /// Converts the rendered RGB rows (HWC) into the newest slot, channels first.
+    fn transpose_into_newest(&mut self) {
         let plane = self.rgb.len() / 3;
         let frame = &mut self.frames[self.newest];
         for (p, px) in self.rgb.chunks_exact(3).enumerate() {
@@ -178,7 +197,6 @@ impl PixelEnv {
             frame[plane + p] = px[1];
             frame[2 * plane + p] = px[2];
         }
-        Ok(())
     }
 
     fn restack(&mut self) {
