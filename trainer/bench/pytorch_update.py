@@ -11,7 +11,7 @@ f32, bf16 (encoder under torch.autocast('cpu'/'cuda', bfloat16)), and -cl (chann
 import argparse
 import json
 import math
-import statistics
+import sys
 import time
 
 import torch
@@ -180,16 +180,28 @@ class Agent:
         return closs
 
 
+def make_batch(b, a, obs_shape, pixels, device):
+    if pixels:
+        o = torch.randint(0, 256, (b,) + obs_shape, dtype=torch.uint8, device=device)
+        n = torch.randint(0, 256, (b,) + obs_shape, dtype=torch.uint8, device=device)
+    else:
+        o = torch.randn((b,) + obs_shape, device=device)
+        n = torch.randn((b,) + obs_shape, device=device)
+    return (o, torch.rand(b, a, device=device) * 2 - 1, torch.rand(b, device=device),
+            torch.full((b,), 0.99 ** 3, device=device), n,
+            torch.randn(b, a, device=device), torch.randn(b, a, device=device))
+
+
 def main():
+    """Serves timing requests on stdin, one per line: `<variant> <updates>`; answers each with
+    `RESULT {json}` holding the per-update milliseconds. The Rust bench alternates its own
+    rounds with these so that both see the same machine load."""
     ap = argparse.ArgumentParser()
     ap.add_argument("--batch", type=int, default=256)
-    ap.add_argument("--iters", type=int, default=15)
-    ap.add_argument("--warmup", type=int, default=3)
     ap.add_argument("--obs", default="pixels")
     ap.add_argument("--critic", default="distributional")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--threads", type=int, default=0)
-    ap.add_argument("--variants", default="f32,bf16,f32-cl,bf16-cl")
     args = ap.parse_args()
     if args.threads > 0:
         torch.set_num_threads(args.threads)
@@ -197,39 +209,29 @@ def main():
     pixels = args.obs == "pixels"
     obs_shape = (9, 84, 84) if pixels else (5,)
     b, a = args.batch, 1
-    print(f"pytorch {torch.__version__}, {torch.get_num_threads()} threads, device {device}", flush=True)
-    for variant in [v.strip() for v in args.variants.split(",") if v.strip()]:
-        if not pixels and variant != "f32":
+    print(f"READY pytorch {torch.__version__}, {torch.get_num_threads()} threads, device {device}",
+          flush=True)
+    agents, batches = {}, {}
+    for line in sys.stdin:
+        parts = line.split()
+        if len(parts) != 2:
             continue
-        torch.manual_seed(0)
-        agent = Agent(obs_shape, a, args.critic == "distributional", device,
-                      variant.startswith("bf16"), variant.endswith("-cl"), pixels)
-
-        def make_batch():
-            if pixels:
-                o = torch.randint(0, 256, (b,) + obs_shape, dtype=torch.uint8, device=device)
-                n = torch.randint(0, 256, (b,) + obs_shape, dtype=torch.uint8, device=device)
-            else:
-                o = torch.randn((b,) + obs_shape, device=device)
-                n = torch.randn((b,) + obs_shape, device=device)
-            return (o, torch.rand(b, a, device=device) * 2 - 1, torch.rand(b, device=device),
-                    torch.full((b,), 0.99 ** 3, device=device), n,
-                    torch.randn(b, a, device=device), torch.randn(b, a, device=device))
-
-        batches = [make_batch(), make_batch()]
+        variant, n = parts[0], int(parts[1])
+        if variant not in agents:
+            torch.manual_seed(0)
+            agents[variant] = Agent(obs_shape, a, args.critic == "distributional", device,
+                                    variant.startswith("bf16"), variant.endswith("-cl"), pixels)
+            batches[variant] = [make_batch(b, a, obs_shape, pixels, device) for _ in range(2)]
+        agent, bs = agents[variant], batches[variant]
         times, loss = [], math.nan
-        for i in range(args.warmup + args.iters):
+        for i in range(n):
             if device.type == "cuda":
                 torch.cuda.synchronize()
             t0 = time.perf_counter()
-            loss = agent.update(batches[i % 2], 0.5).item()
-            if i >= args.warmup:
-                times.append((time.perf_counter() - t0) * 1e3)
-        times.sort()
-        pick = lambda q: times[round((len(times) - 1) * q)]
-        print("RESULT " + json.dumps({"variant": variant, "median_ms": statistics.median(times),
-                                      "p10_ms": pick(0.1), "p90_ms": pick(0.9),
-                                      "final_loss": loss}), flush=True)
+            loss = agent.update(bs[i % 2], 0.5).item()
+            times.append((time.perf_counter() - t0) * 1e3)
+        print("RESULT " + json.dumps({"variant": variant, "ms": times, "final_loss": loss}),
+              flush=True)
 
 
 if __name__ == "__main__":

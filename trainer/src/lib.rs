@@ -8,20 +8,27 @@
 //! [`schedule`] (σ schedules), [`rng`] (serialisable RNG), [`device`] (CPU/CUDA, threads).
 
 #![warn(missing_docs)]
+// `u64::is_multiple_of` is newer than the workspace's rust-version (1.85).
+#![allow(clippy::manual_is_multiple_of)]
 
 pub mod agent;
 pub mod augment;
 pub mod checkpoint;
 pub mod config;
 pub mod container;
+pub mod csv_log;
 pub mod device;
 pub mod distributional;
+pub mod env;
 pub mod fsio;
 pub mod nets;
 pub mod optim;
+pub mod plot;
 pub mod replay;
 pub mod rng;
+pub mod run_dir;
 pub mod schedule;
+pub mod train;
 
 /// Tests run in parallel on a shared 2-core machine: libtorch's OpenMP teams (one per calling
 /// thread) spin against each other, so each torch test uses one intra-op thread.

@@ -1,6 +1,9 @@
 //! `trainer`: trains D3rQ (or the DrQ-v2 baseline) on DMC tasks, benchmarks its update, and
 //! prints resolved configurations.
 
+// `u64::is_multiple_of` is newer than the workspace's rust-version (1.85).
+#![allow(clippy::manual_is_multiple_of)]
+
 mod cli;
 
 use anyhow::Result;
@@ -18,6 +21,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Train D3rQ (or `--critic scalar`: DrQ-v2) on a DMC task; `--resume RUN_DIR` continues.
+    Train(cli::train_cmd::TrainArgs),
     /// Print the resolved configuration (defaults, overlays, file, --set, flags) as TOML.
     Config(ConfigArgs),
     /// Time one full update (batch 256, pixels by default) per compute variant, optionally
@@ -25,9 +30,32 @@ enum Command {
     BenchUpdate(cli::bench_update::BenchArgs),
 }
 
+/// libgomp (libtorch's OpenMP) spins its idle threads by default; on a machine shared with
+/// other work, or between the learner's big kernels and single-observation acting, the spinning
+/// thread steals the core the environment, renderer and sampler need (measured here: a state run
+/// with GIFs 66 s spinning, 21 s passive; the pixel update itself also got faster). The policy is
+/// read when libgomp loads, before `main`, so the process re-executes itself once with it set.
+/// An explicit OMP_WAIT_POLICY in the environment is respected.
+fn ensure_passive_openmp() {
+    use std::os::unix::process::CommandExt;
+    if std::env::var_os("OMP_WAIT_POLICY").is_some() {
+        return;
+    }
+    if let Ok(exe) = std::env::current_exe() {
+        let error = std::process::Command::new(exe)
+            .args(std::env::args_os().skip(1))
+            .env("OMP_WAIT_POLICY", "PASSIVE")
+            .exec();
+        // exec returns only on failure; carry on with libgomp's default then.
+        eprintln!("note: could not re-execute with OMP_WAIT_POLICY=PASSIVE ({error})");
+    }
+}
+
 fn main() -> Result<()> {
+    ensure_passive_openmp();
     let cli = Cli::parse();
     match cli.command {
+        Command::Train(args) => cli::train_cmd::run(args)?,
         Command::Config(args) => {
             let config = Config::resolve(&args.layers())?;
             print!("{}", config.to_toml());

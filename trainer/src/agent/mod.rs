@@ -7,7 +7,7 @@ mod policy;
 mod spec;
 
 pub use batch::Batch;
-pub use policy::{HostObs, Policy};
+pub use policy::{HostObs, HostWeights, Policy};
 pub use spec::{AgentSpec, ObsShape};
 
 use tch::nn::VarStore;

@@ -154,6 +154,46 @@ impl Policy {
     }
 }
 
+/// Policy weights as plain host data (shareable between threads, unlike tensors).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HostWeights {
+    /// `(name, shape, values)` in [`Policy::named_weights`] order.
+    pub tensors: Vec<(String, Vec<i64>, Vec<f32>)>,
+}
+
+impl Policy {
+    /// Copies the weights to host memory.
+    pub fn host_weights(&self) -> Result<HostWeights, TchError> {
+        let tensors = tch::no_grad(|| {
+            self.named_weights()
+                .into_iter()
+                .map(|(name, t)| {
+                    let shape = t.size();
+                    let values =
+                        Vec::<f32>::try_from(t.f_to_device(Device::Cpu)?.f_flatten(0, -1)?)?;
+                    Ok((name, shape, values))
+                })
+                .collect::<Result<Vec<_>, TchError>>()
+        })?;
+        Ok(HostWeights { tensors })
+    }
+
+    /// Loads weights copied by [`Policy::host_weights`].
+    pub fn load_host_weights(&mut self, weights: &HostWeights) -> Result<(), TchError> {
+        let snapshot = weights
+            .tensors
+            .iter()
+            .map(|(name, shape, values)| {
+                Ok((
+                    name.clone(),
+                    Tensor::f_from_slice(values)?.f_view(shape.as_slice())?,
+                ))
+            })
+            .collect::<Result<Vec<_>, TchError>>()?;
+        self.load_snapshot(&snapshot)
+    }
+}
+
 /// One observation on the host.
 #[derive(Debug, Clone, Copy)]
 pub enum HostObs<'a> {

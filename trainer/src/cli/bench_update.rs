@@ -1,10 +1,13 @@
 //! `trainer bench-update`: times one full D3rQ update (critic + encoder step, actor step, EMA)
-//! on a fixed batch for each compute variant, times the sampler thread's batch preparation, and
-//! optionally runs the same update written in PyTorch (trainer/bench/pytorch_update.py) in the
-//! same invocation, printing medians and the ratio PyTorch / Rust (> 1: Rust is faster).
+//! on a fixed batch for each compute variant, and the sampler thread's batch preparation.
+//! With `--pytorch PYTHON` it also drives trainer/bench/pytorch_update.py (the same update in
+//! PyTorch) as a child process, alternating rounds — Rust then PyTorch for each variant — so
+//! both see the same machine load, and prints medians with the ratio PyTorch / Rust (> 1: Rust
+//! is faster).
 
+use std::io::{BufRead, BufReader, Write};
 use std::path::PathBuf;
-use std::process::Command;
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
@@ -23,11 +26,14 @@ pub struct BenchArgs {
     /// Batch size.
     #[arg(long, default_value_t = 256)]
     batch: usize,
-    /// Timed updates per variant (the median is reported).
-    #[arg(long, default_value_t = 15)]
-    iters: usize,
-    /// Untimed updates first.
+    /// Rounds; each round times `--per-round` updates of every variant (Rust, then PyTorch).
+    #[arg(long, default_value_t = 4)]
+    rounds: usize,
+    /// Timed updates per variant per round.
     #[arg(long, default_value_t = 3)]
+    per_round: usize,
+    /// Untimed updates per variant before the first round.
+    #[arg(long, default_value_t = 2)]
     warmup: usize,
     /// Observation mode.
     #[arg(long, default_value = "pixels", value_parser = ["pixels", "state"])]
@@ -38,42 +44,15 @@ pub struct BenchArgs {
     /// Compute device.
     #[arg(long, default_value = "auto", value_parser = ["cpu", "cuda", "auto"])]
     device: String,
-    /// libtorch intra-op threads (0: libtorch's default).
+    /// libtorch intra-op threads (0: libtorch's default); PyTorch gets the same number.
     #[arg(long, default_value_t = 0)]
     threads: usize,
-    /// Comma-separated variants: f32, bf16, f32-cl, bf16-cl (cl = channels-last).
+    /// Comma-separated variants: f32, bf16, f32-cl, bf16-cl (cl = channels-last encoder).
     #[arg(long, default_value = "f32,bf16,f32-cl,bf16-cl")]
     variants: String,
-    /// Python with torch 2.11 (trainer/bench/setup_torch_venv.sh prints it) to run the
-    /// PyTorch version in the same invocation.
+    /// Python with torch 2.11 (trainer/bench/setup_torch_venv.sh prints it).
     #[arg(long)]
     pytorch: Option<PathBuf>,
-}
-
-#[derive(Debug, Clone)]
-struct Timing {
-    name: String,
-    median_ms: f64,
-    p10_ms: f64,
-    p90_ms: f64,
-    /// Critic loss after the timed updates (the same batches and init for every Rust variant).
-    final_loss: f64,
-}
-
-fn percentile(sorted: &[f64], q: f64) -> f64 {
-    let i = ((sorted.len() - 1) as f64 * q).round() as usize;
-    sorted[i]
-}
-
-fn summarise(name: String, mut ms: Vec<f64>, final_loss: f64) -> Timing {
-    ms.sort_by(|a, b| a.total_cmp(b));
-    Timing {
-        name,
-        median_ms: percentile(&ms, 0.5),
-        p10_ms: percentile(&ms, 0.1),
-        p90_ms: percentile(&ms, 0.9),
-        final_loss,
-    }
 }
 
 fn parse_variant(v: &str) -> Result<(Precision, bool)> {
@@ -86,23 +65,17 @@ fn parse_variant(v: &str) -> Result<(Precision, bool)> {
     })
 }
 
-/// A batch of random pixels or states (the update's cost does not depend on the values).
+/// A batch of random pixels or states (an update's cost does not depend on the values).
 fn random_batch(obs: ObsShape, b: i64, a: i64, device: Device) -> Batch {
     let opts = (Kind::Float, device);
     let shape = obs.batch_shape(b);
-    let (o, n) = match obs {
-        ObsShape::Pixels { .. } => (
-            Tensor::randint(256, shape.as_slice(), (Kind::Uint8, device)),
-            Tensor::randint(256, shape.as_slice(), (Kind::Uint8, device)),
-        ),
-        ObsShape::State { .. } => (
-            Tensor::randn(shape.as_slice(), opts),
-            Tensor::randn(shape.as_slice(), opts),
-        ),
+    let draw = || match obs {
+        ObsShape::Pixels { .. } => Tensor::randint(256, shape.as_slice(), (Kind::Uint8, device)),
+        ObsShape::State { .. } => Tensor::randn(shape.as_slice(), opts),
     };
     Batch {
-        obs: o,
-        next_obs: n,
+        obs: draw(),
+        next_obs: draw(),
         action: Tensor::rand([b, a], opts) * 2.0 - 1.0,
         reward: Tensor::rand([b], opts),
         discount: Tensor::full([b], 0.99f64.powi(3), opts),
@@ -117,26 +90,135 @@ fn sync(device: Device) {
     }
 }
 
-fn time_updates(spec: AgentSpec, device: Device, args: &BenchArgs, name: String) -> Result<Timing> {
-    tch::manual_seed(0);
-    let mut agent = Agent::new(spec, device);
-    let batches: Vec<Batch> = (0..2)
-        .map(|_| random_batch(spec.obs, args.batch as i64, spec.action_dim, device))
-        .collect();
-    let mut ms = Vec::with_capacity(args.iters);
-    let mut loss = f64::NAN;
-    for i in 0..args.warmup + args.iters {
-        let batch = &batches[i % batches.len()];
-        sync(device);
-        let t0 = Instant::now();
-        let stats = agent.update(batch, 0.5)?;
-        // Reading the loss synchronises, as a training loop that logs it would.
-        loss = stats.critic_loss.f_double_value(&[])?;
-        if i >= args.warmup {
-            ms.push(t0.elapsed().as_secs_f64() * 1e3);
+/// One variant of the Rust agent with its two batches and collected timings.
+struct RustCase {
+    name: String,
+    agent: Agent,
+    batches: Vec<Batch>,
+    ms: Vec<f64>,
+    loss: f64,
+    done: usize,
+}
+
+impl RustCase {
+    fn new(name: &str, spec: AgentSpec, device: Device, batch: usize) -> Self {
+        tch::manual_seed(0);
+        let agent = Agent::new(spec, device);
+        let batches = (0..2)
+            .map(|_| random_batch(spec.obs, batch as i64, spec.action_dim, device))
+            .collect();
+        Self {
+            name: name.to_string(),
+            agent,
+            batches,
+            ms: Vec::new(),
+            loss: f64::NAN,
+            done: 0,
         }
     }
-    Ok(summarise(name, ms, loss))
+
+    fn run(&mut self, n: usize, timed: bool, device: Device) -> Result<()> {
+        for _ in 0..n {
+            let batch = &self.batches[self.done % 2];
+            sync(device);
+            let t0 = Instant::now();
+            let stats = self.agent.update(batch, 0.5)?;
+            // Reading the loss synchronises, as a training loop that logs it does.
+            self.loss = stats.critic_loss.f_double_value(&[])?;
+            if timed {
+                self.ms.push(t0.elapsed().as_secs_f64() * 1e3);
+            }
+            self.done += 1;
+        }
+        Ok(())
+    }
+}
+
+/// The PyTorch child process.
+struct PyTorch {
+    child: Child,
+    stdin: ChildStdin,
+    stdout: BufReader<ChildStdout>,
+    banner: String,
+}
+
+impl PyTorch {
+    fn start(python: &PathBuf, args: &BenchArgs, device: Device) -> Result<Self> {
+        let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("bench/pytorch_update.py");
+        let dev = if matches!(device, Device::Cuda(_)) {
+            "cuda"
+        } else {
+            "cpu"
+        };
+        let mut child = Command::new(python)
+            .arg(&script)
+            .args(["--batch", &args.batch.to_string()])
+            .args([
+                "--obs",
+                &args.obs,
+                "--critic",
+                &args.critic,
+                "--device",
+                dev,
+            ])
+            .args(["--threads", &tch::get_num_threads().to_string()])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .with_context(|| format!("starting {} {}", python.display(), script.display()))?;
+        let stdin = child.stdin.take().context("PyTorch bench stdin")?;
+        let mut stdout = BufReader::new(child.stdout.take().context("PyTorch bench stdout")?);
+        let mut banner = String::new();
+        stdout.read_line(&mut banner)?;
+        let Some(banner) = banner.trim().strip_prefix("READY ").map(str::to_string) else {
+            bail!("the PyTorch bench did not start (see its error above)");
+        };
+        Ok(Self {
+            child,
+            stdin,
+            stdout,
+            banner,
+        })
+    }
+
+    /// Runs `n` updates of `variant`; returns their milliseconds and the last critic loss.
+    fn run(&mut self, variant: &str, n: usize) -> Result<(Vec<f64>, f64)> {
+        writeln!(self.stdin, "{variant} {n}")?;
+        self.stdin.flush()?;
+        let mut line = String::new();
+        loop {
+            line.clear();
+            if self.stdout.read_line(&mut line)? == 0 {
+                bail!("the PyTorch bench exited early (see its error above)");
+            }
+            if let Some(json) = line.trim().strip_prefix("RESULT ") {
+                let v: serde_json::Value = serde_json::from_str(json)?;
+                let ms = v["ms"]
+                    .as_array()
+                    .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
+                    .unwrap_or_default();
+                return Ok((ms, v["final_loss"].as_f64().unwrap_or(f64::NAN)));
+            }
+        }
+    }
+}
+
+impl Drop for PyTorch {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Median and the 10th / 90th percentiles.
+fn stats(ms: &[f64]) -> (f64, f64, f64) {
+    let mut v = ms.to_vec();
+    v.sort_by(|a, b| a.total_cmp(b));
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN, f64::NAN);
+    }
+    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    (at(0.5), at(0.1), at(0.9))
 }
 
 /// Times the sampler thread's work for one batch: draw, rebuild stacks, shift, make tensors.
@@ -146,7 +228,7 @@ fn time_sampling(
     action_dim: usize,
     args: &BenchArgs,
     device: Device,
-) -> Result<Timing> {
+) -> Result<Vec<f64>> {
     let layout = match obs {
         ObsShape::Pixels { height, width, .. } => ObsLayout::Pixels {
             stack: config.frame_stack,
@@ -164,38 +246,26 @@ fn time_sampling(
     );
     let mut rng = Rng::new(1);
     let mut episode = Episode::new(layout, action_dim);
-    let frame_len = layout.frame_len();
-    let mut frame = vec![0u8; frame_len];
-    let mut state = vec![0f32; frame_len];
-    let obs_ref = |rng: &mut Rng, frame: &mut Vec<u8>, state: &mut Vec<f32>| {
-        for v in frame.iter_mut() {
-            *v = rng.below(256) as u8;
-        }
-        for v in state.iter_mut() {
-            *v = rng.normal() as f32;
-        }
-    };
+    let len = layout.frame_len();
+    let action = vec![0.1f32; action_dim];
     for _ in 0..38 {
-        obs_ref(&mut rng, &mut frame, &mut state);
-        let first = if matches!(layout, ObsLayout::Pixels { .. }) {
-            ObsRef::Frame(&frame)
-        } else {
-            ObsRef::State(&state)
-        };
-        episode.start(first)?;
-        for _ in 0..500 {
-            obs_ref(&mut rng, &mut frame, &mut state);
-            let next = if matches!(layout, ObsLayout::Pixels { .. }) {
-                ObsRef::Frame(&frame)
-            } else {
-                ObsRef::State(&state)
+        for k in 0..=500 {
+            let frame: Vec<u8> = (0..len).map(|_| rng.below(256) as u8).collect();
+            let state: Vec<f32> = (0..len).map(|_| rng.normal() as f32).collect();
+            let obs = match layout {
+                ObsLayout::Pixels { .. } => ObsRef::Frame(&frame),
+                ObsLayout::State { .. } => ObsRef::State(&state),
             };
-            episode.push(&vec![0.1; action_dim], 1.0, 1.0, next)?;
+            if k == 0 {
+                episode.start(obs)?;
+            } else {
+                episode.push(&action, 1.0, 1.0, obs)?;
+            }
         }
         replay.add_episode(&episode)?;
     }
     let mut ms = Vec::new();
-    for i in 0..args.warmup + args.iters {
+    for i in 0..args.warmup + args.rounds * args.per_round {
         let t0 = Instant::now();
         let host = replay.sample(args.batch, true, &mut rng)?;
         let batch = Batch::from_host(&host, device)?;
@@ -205,60 +275,7 @@ fn time_sampling(
             ms.push(t0.elapsed().as_secs_f64() * 1e3);
         }
     }
-    Ok(summarise(
-        "sample + stack + shift + tensors (sampler thread)".into(),
-        ms,
-        f64::NAN,
-    ))
-}
-
-fn run_pytorch(python: &PathBuf, args: &BenchArgs, device: Device) -> Result<Vec<Timing>> {
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("bench/pytorch_update.py");
-    let dev = match device {
-        Device::Cuda(_) => "cuda",
-        _ => "cpu",
-    };
-    let output = Command::new(python)
-        .arg(&script)
-        .args(["--batch", &args.batch.to_string()])
-        .args(["--iters", &args.iters.to_string()])
-        .args(["--warmup", &args.warmup.to_string()])
-        .args([
-            "--obs",
-            &args.obs,
-            "--critic",
-            &args.critic,
-            "--device",
-            dev,
-        ])
-        .args(["--threads", &tch::get_num_threads().to_string()])
-        .args(["--variants", &args.variants])
-        .output()
-        .with_context(|| format!("running {} {}", python.display(), script.display()))?;
-    if !output.status.success() {
-        bail!(
-            "the PyTorch bench failed ({}):\n{}",
-            output.status,
-            String::from_utf8_lossy(&output.stderr)
-        );
-    }
-    let mut out = Vec::new();
-    for line in String::from_utf8_lossy(&output.stdout).lines() {
-        let Some(json) = line.strip_prefix("RESULT ") else {
-            continue;
-        };
-        let v: serde_json::Value =
-            serde_json::from_str(json).context("parsing the PyTorch bench output")?;
-        let get = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
-        out.push(Timing {
-            name: v["variant"].as_str().unwrap_or("?").to_string(),
-            median_ms: get("median_ms"),
-            p10_ms: get("p10_ms"),
-            p90_ms: get("p90_ms"),
-            final_loss: get("final_loss"),
-        });
-    }
-    Ok(out)
+    Ok(ms)
 }
 
 fn load_average() -> String {
@@ -269,38 +286,29 @@ fn load_average() -> String {
 
 /// Runs the benchmark and prints the table.
 pub fn run(args: BenchArgs) -> Result<()> {
-    let mut layers = UserLayers::default();
-    layers.sets = vec![
-        format!("obs={}", args.obs),
-        format!("critic={}", args.critic),
-        format!("batch_size={}", args.batch),
-        format!("device={}", args.device),
-    ];
+    let layers = UserLayers {
+        sets: vec![
+            format!("obs={}", args.obs),
+            format!("critic={}", args.critic),
+            format!("batch_size={}", args.batch),
+            format!("device={}", args.device),
+        ],
+        ..Default::default()
+    };
     let config = Config::resolve(&layers)?;
     device::set_threads(args.threads);
     let device = device::select_device(config.device)?;
-    let (obs, action_dim) = match config.obs {
-        ObsMode::Pixels => (
-            ObsShape::Pixels {
-                channels: 9,
-                height: 84,
-                width: 84,
-            },
-            1usize,
-        ),
-        ObsMode::State => (ObsShape::State { dim: 5 }, 1usize),
+    // cartpole's shapes: one action; 5 state values.
+    let action_dim = 1usize;
+    let obs = match config.obs {
+        ObsMode::Pixels => ObsShape::Pixels {
+            channels: 9,
+            height: 84,
+            width: 84,
+        },
+        ObsMode::State => ObsShape::State { dim: 5 },
     };
-    println!(
-        "bench-update: batch {}, {} obs, {} critic, cartpole shapes (A = {action_dim}), {}, {} timed updates after {} warm-up; load average {}",
-        args.batch,
-        args.obs,
-        args.critic,
-        device::describe(device),
-        args.iters,
-        args.warmup,
-        load_average()
-    );
-    let mut rust = Vec::new();
+    let mut cases = Vec::new();
     for v in args
         .variants
         .split(',')
@@ -314,44 +322,83 @@ pub fn run(args: BenchArgs) -> Result<()> {
         let mut c = config.clone();
         c.precision = precision;
         c.channels_last = channels_last;
-        let spec = AgentSpec::from_config(&c, obs, action_dim);
-        rust.push(time_updates(spec, device, &args, v.to_string())?);
+        cases.push(RustCase::new(
+            v,
+            AgentSpec::from_config(&c, obs, action_dim),
+            device,
+            args.batch,
+        ));
     }
-    let sampling = time_sampling(&config, obs, action_dim, &args, device)?;
-    let torch = match &args.pytorch {
-        Some(python) => run_pytorch(python, &args, device)?,
-        None => Vec::new(),
+    let mut torch = match &args.pytorch {
+        Some(python) => Some(PyTorch::start(python, &args, device)?),
+        None => None,
     };
+    println!(
+        "bench-update: batch {}, {} obs, {} critic, cartpole shapes, {}; {} rounds × {} updates per variant after {} warm-up; load average before {}",
+        args.batch,
+        args.obs,
+        args.critic,
+        device::describe(device),
+        args.rounds,
+        args.per_round,
+        args.warmup,
+        load_average()
+    );
+    if let Some(t) = &torch {
+        println!("PyTorch: {}", t.banner);
+    }
+    let mut torch_ms: Vec<Vec<f64>> = vec![Vec::new(); cases.len()];
+    let mut torch_loss = vec![f64::NAN; cases.len()];
+    for case in cases.iter_mut() {
+        case.run(args.warmup, false, device)?;
+        if let Some(t) = &mut torch {
+            t.run(&case.name, args.warmup)?;
+        }
+    }
+    for round in 0..args.rounds {
+        for (i, case) in cases.iter_mut().enumerate() {
+            case.run(args.per_round, true, device)?;
+            if let Some(t) = &mut torch {
+                let (ms, loss) = t.run(&case.name, args.per_round)?;
+                torch_ms[i].extend(ms);
+                torch_loss[i] = loss;
+            }
+        }
+        eprintln!(
+            "round {}/{} done (load average {})",
+            round + 1,
+            args.rounds,
+            load_average()
+        );
+    }
+    let sampling = stats(&time_sampling(&config, obs, action_dim, &args, device)?);
+    println!("load average after {}", load_average());
     println!();
-    println!("| variant | Rust (tch) median ms [p10, p90] | PyTorch median ms [p10, p90] | PyTorch / Rust | critic loss after, Rust / PyTorch |");
-    println!("|---|---|---|---|---|");
-    let f32_ms = rust.first().map(|t| t.median_ms).unwrap_or(f64::NAN);
-    for r in &rust {
-        let t = torch.iter().find(|t| t.name == r.name);
-        let (tcell, ratio, tloss) = match t {
-            Some(t) => (
-                format!("{:.1} [{:.1}, {:.1}]", t.median_ms, t.p10_ms, t.p90_ms),
-                format!("{:.2}×", t.median_ms / r.median_ms),
-                format!("{:.4}", t.final_loss),
-            ),
-            None => ("—".into(), "—".into(), "—".into()),
+    println!("| variant | Rust (tch) ms: median [p10, p90] | speed-up vs Rust f32 | PyTorch ms: median [p10, p90] | PyTorch / Rust | critic loss after (Rust, PyTorch) |");
+    println!("|---|---|---|---|---|---|");
+    let base = cases.first().map(|c| stats(&c.ms).0).unwrap_or(f64::NAN);
+    for (i, case) in cases.iter().enumerate() {
+        let (m, lo, hi) = stats(&case.ms);
+        let (tm, tlo, thi) = stats(&torch_ms[i]);
+        let (tcell, ratio) = if torch.is_some() {
+            (
+                format!("{tm:.0} [{tlo:.0}, {thi:.0}]"),
+                format!("{:.2}×", tm / m),
+            )
+        } else {
+            ("—".into(), "—".into())
         };
         println!(
-            "| {} | {:.1} [{:.1}, {:.1}] ({:.2}× f32) | {} | {} | {:.4} / {} |",
-            r.name,
-            r.median_ms,
-            r.p10_ms,
-            r.p90_ms,
-            f32_ms / r.median_ms,
-            tcell,
-            ratio,
-            r.final_loss,
-            tloss
+            "| {} | {m:.0} [{lo:.0}, {hi:.0}] | {:.2}× | {tcell} | {ratio} | {:.4}, {:.4} |",
+            case.name,
+            base / m,
+            case.loss,
+            torch_loss[i]
         );
     }
     println!(
-        "| {} | {:.1} [{:.1}, {:.1}] | | | |",
-        sampling.name, sampling.median_ms, sampling.p10_ms, sampling.p90_ms
+        "| sampler thread: sample + stack + shift + tensors, batch {} | {:.1} [{:.1}, {:.1}] | | | | |",
+        args.batch, sampling.0, sampling.1, sampling.2
     );
     Ok(())
 }

@@ -2,3 +2,4 @@
 
 pub mod bench_update;
 pub mod config_args;
+pub mod train_cmd;

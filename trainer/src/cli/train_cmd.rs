@@ -1,0 +1,47 @@
+//! `trainer train`: a new run, or `--resume RUN_DIR` to continue one.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::Args;
+
+use super::config_args::ConfigArgs;
+use trainer::config::Config;
+use trainer::train::{run_config, train, TrainOptions};
+
+/// Options of `trainer train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    #[command(flatten)]
+    config: ConfigArgs,
+    /// Continue the run in this directory from its last checkpoint. Its config.toml is used;
+    /// flags and --set given here override it (e.g. --frames to train longer).
+    #[arg(long, value_name = "RUN_DIR")]
+    resume: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    no_progress: bool,
+}
+
+/// Runs training and prints the run directory.
+pub fn run(args: TrainArgs) -> Result<()> {
+    let config = match &args.resume {
+        None => Config::resolve(&args.config.layers())?,
+        Some(dir) => {
+            let base = run_config(dir)?;
+            let config = base.with_overrides(&args.config.sets, &args.config.flags())?;
+            if args.config.file.is_some() {
+                anyhow::bail!("--config cannot be combined with --resume: the run's config.toml is used; override keys with --set");
+            }
+            config
+        }
+    };
+    let options = TrainOptions {
+        config,
+        resume: args.resume.clone(),
+        progress: !args.no_progress,
+    };
+    let dir = train(&options).context("training failed")?;
+    println!("{}", dir.display());
+    Ok(())
+}

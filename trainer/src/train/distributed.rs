@@ -1,0 +1,298 @@
+//! `--actors N` (N > 1): the "Distributed" of D3rQ, as in D4PG. N actor threads, each with its
+//! own environment (and renderer) and a CPU copy of the policy refreshed every
+//! `actor_sync_every` updates, commit whole episodes to one shared replay; the learner (this
+//! thread) keeps DrQ-v2's ratio — one update per `update_every_steps` agent steps counted over
+//! all actors — and evaluates and checkpoints. Actors that run ahead of the learner by more than
+//! a small slack wait, so N actors buy frames/s where acting (physics, rendering) is the
+//! bottleneck, and the ratio holds whatever N is.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{self, Receiver, Sender};
+use std::sync::{Arc, Mutex, RwLock};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use tch::Device;
+
+use crate::agent::{AgentSpec, HostWeights, Policy};
+use crate::config::Config;
+use crate::env::make_env;
+use crate::replay::{Episode, Replay};
+use crate::rng::Rng;
+use crate::schedule::Schedule;
+use crate::train::acting::explore;
+use crate::train::error::TrainError;
+use crate::train::session::{Session, EVAL_STREAM};
+
+/// Policy weights published by the learner.
+struct Board {
+    version: AtomicU64,
+    weights: Mutex<Arc<HostWeights>>,
+}
+
+/// What actors and the learner share.
+struct Shared {
+    replay: Arc<RwLock<Replay>>,
+    /// Agent steps started, over all actors.
+    steps: AtomicU64,
+    /// Steps the actors may start before waiting for the learner (`u64::MAX` while the learner
+    /// cannot update yet: seed phase, replay still filling).
+    allowed: AtomicU64,
+    stop: AtomicBool,
+    board: Board,
+}
+
+/// A finished episode, reported to the learner.
+struct EpisodeReport {
+    ret: f64,
+    length: u64,
+    seconds: f64,
+    actor: usize,
+    rng: Rng,
+}
+
+enum ActorMessage {
+    Episode(EpisodeReport),
+    Failed(usize, String),
+}
+
+struct ActorSetup {
+    index: usize,
+    config: Config,
+    spec: AgentSpec,
+    schedule: Schedule,
+    rng: Rng,
+    first_seed: u32,
+    seed_steps: u64,
+    train_steps: u64,
+}
+
+fn actor_loop(
+    setup: ActorSetup,
+    shared: Arc<Shared>,
+    tx: Sender<ActorMessage>,
+) -> Result<(), TrainError> {
+    // One intra-op thread per actor: the learner's pool keeps the rest.
+    tch::set_num_threads(1);
+    let mut env = make_env(&setup.config, false)?;
+    let mut policy = Policy::new(setup.spec, Device::Cpu);
+    let mut version = u64::MAX;
+    let mut rng = setup.rng;
+    let action_dim = env.action_dim();
+    let mut episode = Episode::new(env.replay_layout(), action_dim);
+    env.reset(Some(setup.first_seed))?;
+    episode.start(env.replay_obs())?;
+    let (mut ret, mut len, mut started) = (0.0f64, 0u64, Instant::now());
+    while !shared.stop.load(Ordering::Relaxed) {
+        // Keep the ratio: wait while the learner is behind.
+        if shared.steps.load(Ordering::Relaxed) >= shared.allowed.load(Ordering::Relaxed) {
+            std::thread::sleep(Duration::from_micros(200));
+            continue;
+        }
+        let v = shared.board.version.load(Ordering::Acquire);
+        if v != version {
+            let weights = shared.board.weights.lock().map(|w| Arc::clone(&w)).ok();
+            if let Some(w) = weights {
+                policy.load_host_weights(&w)?;
+                version = v;
+            }
+        }
+        let step = shared.steps.fetch_add(1, Ordering::Relaxed);
+        if step >= setup.train_steps {
+            break;
+        }
+        let std = setup.schedule.value(step);
+        let mean = if step >= setup.seed_steps {
+            Some(policy.act_mean_host(env.observation())?)
+        } else {
+            None
+        };
+        let action = explore(
+            mean.as_deref(),
+            action_dim,
+            step,
+            setup.seed_steps,
+            std,
+            &mut rng,
+        );
+        let last = match env.step(&action) {
+            Ok(out) => {
+                episode.push(&action, out.reward, out.discount, env.replay_obs())?;
+                ret += out.reward as f64;
+                len += 1;
+                out.last
+            }
+            Err(e) if e.is_physics() => true,
+            Err(e) => return Err(e.into()),
+        };
+        if last {
+            shared
+                .replay
+                .write()
+                .map_err(|_| crate::replay::PrefetchError::Poisoned)?
+                .add_episode(&episode)?;
+            let report = EpisodeReport {
+                ret,
+                length: len,
+                seconds: started.elapsed().as_secs_f64(),
+                actor: setup.index,
+                rng: rng.clone(),
+            };
+            if tx.send(ActorMessage::Episode(report)).is_err() {
+                break; // the learner is gone
+            }
+            env.reset(None)?;
+            episode.start(env.replay_obs())?;
+            (ret, len, started) = (0.0, 0, Instant::now());
+        }
+    }
+    Ok(())
+}
+
+fn publish(shared: &Shared, policy: &Policy) -> Result<(), TrainError> {
+    let snapshot = Arc::new(policy.host_weights()?);
+    if let Ok(mut w) = shared.board.weights.lock() {
+        *w = snapshot;
+    }
+    shared.board.version.fetch_add(1, Ordering::Release);
+    Ok(())
+}
+
+fn handle(s: &mut Session, rx: &Receiver<ActorMessage>, shared: &Shared) -> Result<(), TrainError> {
+    while let Ok(message) = rx.try_recv() {
+        match message {
+            ActorMessage::Episode(r) => {
+                s.counters.global_episode += 1;
+                s.counters.global_step = shared
+                    .steps
+                    .load(Ordering::Relaxed)
+                    .min(s.config.train_steps());
+                s.actor_rngs[r.actor] = r.rng;
+                let fps = (r.length * s.config.action_repeat as u64) as f64 / r.seconds.max(1e-9);
+                s.log_episode(r.ret, r.length, fps)?;
+            }
+            ActorMessage::Failed(actor, message) => {
+                return Err(TrainError::Actor { actor, message })
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Runs N actors and the learner until `train_frames`.
+pub fn run(s: &mut Session) -> Result<(), TrainError> {
+    let mut eval_env = make_env(&s.config, s.config.save_gif)?;
+    let mut eval_seed = Some(s.env_seed(EVAL_STREAM));
+    let shared = Arc::new(Shared {
+        replay: Arc::clone(&s.replay),
+        steps: AtomicU64::new(s.counters.global_step),
+        allowed: AtomicU64::new(u64::MAX),
+        stop: AtomicBool::new(false),
+        board: Board {
+            version: AtomicU64::new(0),
+            weights: Mutex::new(Arc::new(s.agent.policy.host_weights()?)),
+        },
+    });
+    let seed_steps = s.config.seed_steps();
+    let train_steps = s.config.train_steps();
+    let every = s.config.update_every_steps;
+    let (tx, rx) = mpsc::channel();
+    let mut cpu_spec = *s.agent.spec();
+    cpu_spec.channels_last = false; // single observations: NCHW is as fast and simpler
+    let mut handles: Vec<JoinHandle<()>> = Vec::new();
+    for index in 0..s.config.actors {
+        let setup = ActorSetup {
+            index,
+            config: s.config.clone(),
+            spec: cpu_spec,
+            schedule: s.schedule,
+            rng: s.actor_rngs[index].clone(),
+            first_seed: s.env_seed(index as u64),
+            seed_steps,
+            train_steps,
+        };
+        let shared = Arc::clone(&shared);
+        let tx = tx.clone();
+        let handle = std::thread::Builder::new()
+            .name(format!("actor-{index}"))
+            .spawn(move || {
+                if let Err(e) = actor_loop(setup, shared, tx.clone()) {
+                    let _ = tx.send(ActorMessage::Failed(index, e.to_string()));
+                }
+            })
+            .map_err(|e| TrainError::Actor {
+                actor: index,
+                message: format!("cannot start its thread: {e}"),
+            })?;
+        handles.push(handle);
+    }
+    drop(tx);
+    let prefetcher = s.prefetcher();
+    let result = (|| -> Result<(), TrainError> {
+        let mut since_publish = 0u64;
+        // The step at which updates became possible (the seed steps' end, or after a resume
+        // the replay's refill): the ratio counts from there, so nothing is owed in a burst.
+        let mut ready_since: Option<u64> = None;
+        let mut updates_since = 0u64;
+        // Steps the actors may run beyond the learner's ratio before waiting.
+        let slack = every * s.config.actors as u64;
+        loop {
+            handle(s, &rx, &shared)?;
+            let steps = shared.steps.load(Ordering::Relaxed).min(train_steps);
+            s.counters.global_step = steps;
+            s.progress.set_frame(s.frame());
+            if s.eval_due_crossing() {
+                s.evaluate(eval_env.as_mut(), eval_seed.take())?;
+            }
+            s.checkpoint_if_due()?;
+            if steps >= train_steps {
+                break;
+            }
+            if ready_since.is_none() {
+                let replay_steps = s.replay.read().map(|r| r.steps_added()).unwrap_or(0);
+                if steps >= seed_steps && replay_steps >= seed_steps.max(s.config.nstep as u64 + 1)
+                {
+                    ready_since = Some(steps);
+                }
+            }
+            let Some(start) = ready_since else {
+                std::thread::sleep(Duration::from_micros(500));
+                continue;
+            };
+            // One update per `every` steps from `start`, the first at `start` itself.
+            let owed = (steps - start) / every + 1;
+            shared.allowed.store(
+                start + (updates_since + 1) * every + slack,
+                Ordering::Relaxed,
+            );
+            if updates_since < owed {
+                s.update(&prefetcher)?;
+                updates_since += 1;
+                shared.allowed.store(
+                    start + (updates_since + 1) * every + slack,
+                    Ordering::Relaxed,
+                );
+                since_publish += 1;
+                if since_publish >= s.config.actor_sync_every {
+                    publish(&shared, &s.agent.policy)?;
+                    since_publish = 0;
+                }
+            } else {
+                std::thread::sleep(Duration::from_micros(500));
+            }
+        }
+        Ok(())
+    })();
+    shared.stop.store(true, Ordering::Relaxed);
+    for h in handles {
+        let _ = h.join();
+    }
+    result?;
+    handle(s, &rx, &shared)?;
+    s.counters.global_step = shared.steps.load(Ordering::Relaxed).min(train_steps);
+    s.final_eval(eval_env.as_mut(), eval_seed)?;
+    s.checkpoint()?;
+    s.join_gif_writer();
+    s.progress.finish();
+    Ok(())
+}

@@ -1,0 +1,84 @@
+//! Errors of a training run.
+
+use std::path::PathBuf;
+
+use crate::agent::AgentStateError;
+use crate::checkpoint::CheckpointError;
+use crate::config::ConfigError;
+use crate::container::ContainerError;
+use crate::device::DeviceError;
+use crate::env::EnvError;
+use crate::fsio::WriteError;
+use crate::replay::{EpisodeShapeError, PrefetchError, ReplayError};
+
+/// Why training stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// Bad configuration.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The device cannot be used.
+    #[error(transparent)]
+    Device(#[from] DeviceError),
+    /// The environment failed.
+    #[error("environment: {0}")]
+    Env(#[from] EnvError),
+    /// libtorch failed.
+    #[error("libtorch: {0}")]
+    Torch(#[from] tch::TchError),
+    /// The replay refused an episode.
+    #[error(transparent)]
+    Replay(#[from] ReplayError),
+    /// An episode step had the wrong shape (a bug).
+    #[error(transparent)]
+    Episode(#[from] EpisodeShapeError),
+    /// The sampler thread failed.
+    #[error(transparent)]
+    Prefetch(#[from] PrefetchError),
+    /// A checkpoint could not be written or read.
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    /// A saved replay could not be read.
+    #[error(transparent)]
+    SavedReplay(#[from] ContainerError),
+    /// The checkpoint does not fit this agent.
+    #[error(transparent)]
+    AgentState(#[from] AgentStateError),
+    /// A file could not be written.
+    #[error(transparent)]
+    Write(#[from] WriteError),
+    /// `--resume` got something that is not a run directory.
+    #[error("--resume {path}: {reason}")]
+    Resume {
+        /// The path given.
+        path: PathBuf,
+        /// What is missing.
+        reason: String,
+    },
+    /// The replay would not fit in memory.
+    #[error(
+        "the replay would need {needed_gb:.1} GB for this run ({transitions} transitions × \
+         {bytes_per} B), more than the {available_gb:.1} GB available; lower it with --set \
+         replay_capacity=N (N ≈ {suggest} fits)"
+    )]
+    ReplayTooLarge {
+        /// GB the replay would reach.
+        needed_gb: f64,
+        /// GB available.
+        available_gb: f64,
+        /// Transitions it would hold.
+        transitions: u64,
+        /// Bytes per transition.
+        bytes_per: usize,
+        /// A capacity that fits.
+        suggest: u64,
+    },
+    /// An actor thread failed.
+    #[error("actor {actor}: {message}")]
+    Actor {
+        /// Actor index.
+        actor: usize,
+        /// Its error.
+        message: String,
+    },
+}

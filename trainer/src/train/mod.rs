@@ -1,0 +1,66 @@
+//! The training loop (D3RQ.md, "Exploration and schedule"; issue items 5–7): a run directory
+//! with the resolved config, CSV logs, a learning curve and an evaluation GIF; DrQ-v2's
+//! synchronous loop for one actor, N actor threads otherwise; checkpoints and resume.
+
+mod acting;
+mod distributed;
+pub mod error;
+pub mod eval;
+mod progress;
+pub mod session;
+mod sync_loop;
+
+use std::path::{Path, PathBuf};
+
+pub use error::TrainError;
+pub use session::Session;
+
+use crate::config::Config;
+use crate::env::make_env;
+
+/// How to run.
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    /// The resolved configuration (for a resume: the run's, with any overrides applied).
+    pub config: Config,
+    /// Continue the run in this directory.
+    pub resume: Option<PathBuf>,
+    /// Show the progress bar (it hides itself when stderr is not a terminal).
+    pub progress: bool,
+}
+
+/// Trains; returns the run directory.
+pub fn train(options: &TrainOptions) -> Result<PathBuf, TrainError> {
+    let config = &options.config;
+    // The training env of the synchronous loop doubles as the shape probe; with several
+    // actors each builds its own on its thread, and this one only probes.
+    let probe = make_env(config, false)?;
+    let mut session = Session::open(
+        config.clone(),
+        options.resume.as_deref(),
+        probe.as_ref(),
+        options.progress,
+    )?;
+    if config.actors == 1 {
+        sync_loop::run(&mut session, probe)?;
+    } else {
+        drop(probe);
+        distributed::run(&mut session)?;
+    }
+    Ok(session.dir.clone())
+}
+
+/// Reads the configuration of the run in `dir` (its `config.toml`).
+pub fn run_config(dir: &Path) -> Result<Config, TrainError> {
+    let path = dir.join(crate::run_dir::CONFIG_FILE);
+    if !path.exists() {
+        return Err(TrainError::Resume {
+            path: dir.to_path_buf(),
+            reason: format!(
+                "no {} in it; pass a run directory (runs/<task>/<stamp>_s<seed>)",
+                crate::run_dir::CONFIG_FILE
+            ),
+        });
+    }
+    Ok(Config::from_file(&path)?)
+}
