@@ -123,8 +123,9 @@ impl CsvLog {
             })
     }
 
-    /// Rewrites `path` (atomically) keeping the header and the rows with `frame <= last_frame`.
-    pub fn truncate_after(path: &Path, last_frame: u64) -> Result<(), WriteError> {
+    /// Rewrites `path` (atomically) keeping the header and the rows with `frame <= last_frame`
+    /// (no row when `last_frame` is `None`).
+    pub fn truncate_after(path: &Path, last_frame: Option<u64>) -> Result<(), WriteError> {
         let Ok(file) = File::open(path) else {
             return Ok(()); // nothing logged yet
         };
@@ -137,7 +138,8 @@ impl CsvLog {
             let frame = line.split(',').next().and_then(|f| f.parse::<u64>().ok());
             // The header, and complete rows up to the checkpoint; a torn last line is dropped.
             let complete = line.split(',').count() == COLUMNS.len();
-            if i == 0 || (complete && frame.is_some_and(|f| f <= last_frame)) {
+            let keep = matches!((frame, last_frame), (Some(f), Some(last)) if f <= last);
+            if i == 0 || (complete && keep) {
                 kept.push_str(&line);
                 kept.push('\n');
             }
@@ -190,7 +192,7 @@ mod tests {
             .unwrap()
             .write_all(b"5000,2500,5")
             .unwrap();
-        CsvLog::truncate_after(&path, 2000).unwrap();
+        CsvLog::truncate_after(&path, Some(2000)).unwrap();
         assert_eq!(CsvLog::read_returns(&path), vec![(1000, 1.0), (2000, 2.0)]);
         let mut log = CsvLog::open(&path).unwrap();
         log.write(&Row {
@@ -203,6 +205,8 @@ mod tests {
         assert_eq!(text.lines().count(), 4);
         assert!(text.starts_with("frame,step,episode,episode_return"));
         assert_eq!(CsvLog::read_returns(&path).last(), Some(&(3000, 9.0)));
+        CsvLog::truncate_after(&path, None).unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap().lines().count(), 1);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

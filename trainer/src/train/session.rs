@@ -158,8 +158,10 @@ impl Session {
             }
             last_eval_frame = ckpt.state.last_eval_frame;
             let frame = counters.global_step * config.action_repeat as u64;
-            CsvLog::truncate_after(&dir.join(TRAIN_CSV), frame)?;
-            CsvLog::truncate_after(&dir.join(EVAL_CSV), frame)?;
+            // Rows logged after the checkpoint are re-done by the resumed run. An evaluation
+            // logged after the checkpoint but at its frame is re-done too, hence its own bound.
+            CsvLog::truncate_after(&dir.join(TRAIN_CSV), Some(frame))?;
+            CsvLog::truncate_after(&dir.join(EVAL_CSV), last_eval_frame)?;
             let saved = dir.join(REPLAY_FILE);
             if ckpt.state.has_replay && saved.exists() {
                 replay = Some(Replay::load(&saved, layout, probe.action_dim())?);
