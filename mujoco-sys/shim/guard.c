@@ -20,12 +20,12 @@ static void on_error(const char* msg) {
   abort();
 }
 
-void d3rq_install_handlers(d3rq_warning_fn warning) {
+void mjguard_install_handlers(mjguard_warning_fn warning) {
   mju_user_error = on_error;
   mju_user_warning = warning;
 }
 
-const char* d3rq_last_error(void) { return last_error; }
+const char* mjguard_last_error(void) { return last_error; }
 
 // Runs CALL with the guard armed; restores the previous guard either way so
 // guarded calls may nest.
@@ -44,33 +44,33 @@ const char* d3rq_last_error(void) { return last_error; }
     return 0;                              \
   } while (0)
 
-int d3rq_load_xml(const char* filename, const mjVFS* vfs, char* error, int error_sz, mjModel** out) {
+int mjguard_load_xml(const char* filename, const mjVFS* vfs, char* error, int error_sz, mjModel** out) {
   GUARDED(*out = mj_loadXML(filename, vfs, error, error_sz));
 }
-int d3rq_make_data(const mjModel* m, mjData** out) { GUARDED(*out = mj_makeData(m)); }
-int d3rq_copy_model(const mjModel* src, mjModel** out) { GUARDED(*out = mj_copyModel(NULL, src)); }
-int d3rq_copy_data(const mjModel* m, const mjData* src, mjData** out) {
+int mjguard_make_data(const mjModel* m, mjData** out) { GUARDED(*out = mj_makeData(m)); }
+int mjguard_copy_model(const mjModel* src, mjModel** out) { GUARDED(*out = mj_copyModel(NULL, src)); }
+int mjguard_copy_data(const mjModel* m, const mjData* src, mjData** out) {
   GUARDED(*out = mj_copyData(NULL, m, src));
 }
-int d3rq_reset_data(const mjModel* m, mjData* d) { GUARDED(mj_resetData(m, d)); }
-int d3rq_forward(const mjModel* m, mjData* d) { GUARDED(mj_forward(m, d)); }
-int d3rq_step(const mjModel* m, mjData* d) { GUARDED(mj_step(m, d)); }
-int d3rq_step1(const mjModel* m, mjData* d) { GUARDED(mj_step1(m, d)); }
-int d3rq_step2(const mjModel* m, mjData* d) { GUARDED(mj_step2(m, d)); }
-int d3rq_make_context(const mjModel* m, mjrContext* con, int fontscale) {
+int mjguard_reset_data(const mjModel* m, mjData* d) { GUARDED(mj_resetData(m, d)); }
+int mjguard_forward(const mjModel* m, mjData* d) { GUARDED(mj_forward(m, d)); }
+int mjguard_step(const mjModel* m, mjData* d) { GUARDED(mj_step(m, d)); }
+int mjguard_step1(const mjModel* m, mjData* d) { GUARDED(mj_step1(m, d)); }
+int mjguard_step2(const mjModel* m, mjData* d) { GUARDED(mj_step2(m, d)); }
+int mjguard_make_context(const mjModel* m, mjrContext* con, int fontscale) {
   GUARDED(mjr_makeContext(m, con, fontscale));
 }
-int d3rq_make_scene(const mjModel* m, mjvScene* scn, int maxgeom) {
+int mjguard_make_scene(const mjModel* m, mjvScene* scn, int maxgeom) {
   GUARDED(mjv_makeScene(m, scn, maxgeom));
 }
-int d3rq_update_scene(const mjModel* m, mjData* d, const mjvOption* opt, mjvCamera* cam,
+int mjguard_update_scene(const mjModel* m, mjData* d, const mjvOption* opt, mjvCamera* cam,
                       mjvScene* scn) {
   GUARDED(mjv_updateScene(m, d, opt, NULL, cam, mjCAT_ALL, scn));
 }
-int d3rq_render(mjrRect viewport, mjvScene* scn, const mjrContext* con) {
+int mjguard_render(mjrRect viewport, mjvScene* scn, const mjrContext* con) {
   GUARDED(mjr_render(viewport, scn, con));
 }
-int d3rq_read_pixels(unsigned char* rgb, mjrRect viewport, const mjrContext* con) {
+int mjguard_read_pixels(unsigned char* rgb, mjrRect viewport, const mjrContext* con) {
   GUARDED(mjr_readPixels(rgb, NULL, viewport, con));
 }
-int d3rq_set_buffer(int framebuffer, mjrContext* con) { GUARDED(mjr_setBuffer(framebuffer, con)); }
+int mjguard_set_buffer(int framebuffer, mjrContext* con) { GUARDED(mjr_setBuffer(framebuffer, con)); }

@@ -2,9 +2,9 @@
 //! the small C guard that turns MuJoCo's fatal errors into return codes.
 //!
 //! Everything here is `unsafe` and mirrors the C headers one to one; use the `mujoco`
-//! crate for a safe API. Functions named `d3rq_*` are the guarded calls of
+//! crate for a safe API. Functions named `mjguard_*` are the guarded calls of
 //! `shim/guard.h`: they return non-zero when MuJoCo raised an error, whose message
-//! `d3rq_last_error()` then holds.
+//! `mjguard_last_error()` then holds.
 #![allow(non_upper_case_globals, non_camel_case_types, non_snake_case)]
 #![allow(clippy::all, rustdoc::all)]
 

@@ -106,7 +106,7 @@ impl Data {
         guard::install();
         let mut out: *mut sys::mjData = std::ptr::null_mut();
         // SAFETY: model is valid; out receives a new mjData.
-        let rc = unsafe { sys::d3rq_make_data(model.as_ptr(), &mut out) };
+        let rc = unsafe { sys::mjguard_make_data(model.as_ptr(), &mut out) };
         guard::check(rc, "mj_makeData")?;
         let raw = NonNull::new(out).ok_or(Error::Mujoco {
             call: "mj_makeData",
@@ -156,27 +156,27 @@ impl Data {
 
     /// `mj_resetData`: back to the model's reference state (qpos0, zero velocity, time 0).
     pub fn reset(&mut self) -> Result<()> {
-        self.call(sys::d3rq_reset_data, "mj_resetData")
+        self.call(sys::mjguard_reset_data, "mj_resetData")
     }
 
     /// `mj_forward`: computes everything that depends on the state, without integrating.
     pub fn forward(&mut self) -> Result<()> {
-        self.call(sys::d3rq_forward, "mj_forward")
+        self.call(sys::mjguard_forward, "mj_forward")
     }
 
     /// `mj_step`: one physics step.
     pub fn step(&mut self) -> Result<()> {
-        self.call(sys::d3rq_step, "mj_step")
+        self.call(sys::mjguard_step, "mj_step")
     }
 
     /// `mj_step1`: the position- and velocity-dependent half of a step.
     pub fn step1(&mut self) -> Result<()> {
-        self.call(sys::d3rq_step1, "mj_step1")
+        self.call(sys::mjguard_step1, "mj_step1")
     }
 
     /// `mj_step2`: the rest of a step after [`Data::step1`] (forces, acceleration, integration).
     pub fn step2(&mut self) -> Result<()> {
-        self.call(sys::d3rq_step2, "mj_step2")
+        self.call(sys::mjguard_step2, "mj_step2")
     }
 
     /// Simulation time in seconds.
@@ -224,7 +224,7 @@ impl Data {
     pub fn try_clone(&self) -> Result<Data> {
         let mut out: *mut sys::mjData = std::ptr::null_mut();
         // SAFETY: model and data are valid and belong together.
-        let rc = unsafe { sys::d3rq_copy_data(self.model.as_ptr(), self.raw.as_ptr(), &mut out) };
+        let rc = unsafe { sys::mjguard_copy_data(self.model.as_ptr(), self.raw.as_ptr(), &mut out) };
         guard::check(rc, "mj_copyData")?;
         let raw = NonNull::new(out).ok_or(Error::Mujoco {
             call: "mj_copyData",

@@ -45,7 +45,7 @@ pub(crate) fn install() {
     ONCE.call_once(|| {
         // SAFETY: sets two global function pointers in libmujoco before other threads can
         // use MuJoCo through this crate (the Once orders it before any guarded call).
-        unsafe { mujoco_sys::d3rq_install_handlers(Some(on_warning)) }
+        unsafe { mujoco_sys::mjguard_install_handlers(Some(on_warning)) }
     });
 }
 
@@ -59,8 +59,8 @@ pub(crate) fn check(rc: i32, call: &'static str) -> Result<()> {
     if rc == 0 {
         return Ok(());
     }
-    // SAFETY: d3rq_last_error returns a pointer to a NUL-terminated thread-local buffer.
-    let message = unsafe { CStr::from_ptr(mujoco_sys::d3rq_last_error()) }
+    // SAFETY: mjguard_last_error returns a pointer to a NUL-terminated thread-local buffer.
+    let message = unsafe { CStr::from_ptr(mujoco_sys::mjguard_last_error()) }
         .to_string_lossy()
         .into_owned();
     Err(Error::Mujoco { call, message })

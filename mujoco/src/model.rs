@@ -108,7 +108,7 @@ impl Model {
         let vfs_ptr = vfs.map_or(std::ptr::null(), |v| v.raw.as_ref() as *const sys::mjVFS);
         // SAFETY: all pointers are valid for the call; the error buffer has ERROR_BUF bytes.
         let rc = unsafe {
-            sys::d3rq_load_xml(
+            sys::mjguard_load_xml(
                 path.as_ptr(),
                 vfs_ptr,
                 error.as_mut_ptr(),
@@ -135,7 +135,7 @@ impl Model {
     pub fn try_clone(&self) -> Result<Model> {
         let mut out: *mut sys::mjModel = std::ptr::null_mut();
         // SAFETY: self.raw is a valid model; out receives a new one.
-        let rc = unsafe { sys::d3rq_copy_model(self.raw.as_ptr(), &mut out) };
+        let rc = unsafe { sys::mjguard_copy_model(self.raw.as_ptr(), &mut out) };
         guard::check(rc, "mj_copyModel")?;
         NonNull::new(out)
             .map(|raw| Model { raw })

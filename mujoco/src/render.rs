@@ -208,11 +208,11 @@ impl Renderer {
             sys::mjr_defaultContext(r.context.as_mut());
             let max_geom = i32::try_from(r.options.max_geom).unwrap_or(i32::MAX);
             guard::check(
-                sys::d3rq_make_scene(model.as_ptr(), r.scene.as_mut(), max_geom),
+                sys::mjguard_make_scene(model.as_ptr(), r.scene.as_mut(), max_geom),
                 "mjv_makeScene",
             )?;
             guard::check(
-                sys::d3rq_make_context(
+                sys::mjguard_make_context(
                     &vis_model,
                     r.context.as_mut(),
                     sys::mjtFontScale_::mjFONTSCALE_150 as i32,
@@ -220,7 +220,7 @@ impl Renderer {
                 "mjr_makeContext",
             )?;
             guard::check(
-                sys::d3rq_set_buffer(
+                sys::mjguard_set_buffer(
                     sys::mjtFramebuffer_::mjFB_OFFSCREEN as i32,
                     r.context.as_mut(),
                 ),
@@ -315,7 +315,7 @@ impl Renderer {
         // model as const and only reads it.
         unsafe {
             guard::check(
-                sys::d3rq_update_scene(
+                sys::mjguard_update_scene(
                     model,
                     data.as_mut_ptr(),
                     self.option.as_ref(),
@@ -325,7 +325,7 @@ impl Renderer {
                 "mjv_updateScene",
             )?;
             guard::check(
-                sys::d3rq_render(rect, self.scene.as_mut(), self.context.as_ref()),
+                sys::mjguard_render(rect, self.scene.as_mut(), self.context.as_ref()),
                 "mjr_render",
             )
         }
@@ -346,7 +346,7 @@ impl Renderer {
         // SAFETY: bottom_up holds width*height*3 bytes, as mjr_readPixels writes for rect.
         unsafe {
             guard::check(
-                sys::d3rq_read_pixels(self.bottom_up.as_mut_ptr(), rect, self.context.as_ref()),
+                sys::mjguard_read_pixels(self.bottom_up.as_mut_ptr(), rect, self.context.as_ref()),
                 "mjr_readPixels",
             )?;
         }

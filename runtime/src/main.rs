@@ -3,6 +3,8 @@
 //! * `runtime infer --model FILE --obs RAW --count N`: outputs for observations in a raw file.
 //! * `runtime bench --model FILE [--threads N] [--runs N] [--json]`: latency and throughput.
 //! * `runtime profile --model FILE`: where the time goes, per step.
+//! * `runtime run --model FILE [--episodes N] [--hz F | --fast] [--gif out.gif]`: drive the
+//!   policy's simulated task in a fixed-rate control loop.
 
 mod cli;
 
@@ -27,6 +29,9 @@ enum Command {
     Bench(cli::bench::Args),
     /// Time each step of the program (or each tract node) over many runs.
     Profile(cli::profile::Args),
+    /// Run the policy on its simulated task in a fixed-rate control loop.
+    #[cfg(feature = "sim")]
+    Run(cli::run::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -34,5 +39,7 @@ fn main() -> anyhow::Result<()> {
         Command::Infer(a) => cli::infer::run(a),
         Command::Bench(a) => cli::bench::run(a),
         Command::Profile(a) => cli::profile::run(a),
+        #[cfg(feature = "sim")]
+        Command::Run(a) => cli::run::run(a),
     }
 }

@@ -3,6 +3,8 @@
 pub mod bench;
 pub mod infer;
 pub mod profile;
+#[cfg(feature = "sim")]
+pub mod run;
 
 use anyhow::Context;
 use clap::{Args as ClapArgs, ValueEnum};

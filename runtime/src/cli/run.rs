@@ -1,0 +1,350 @@
+//! `runtime run`: a policy driving a simulated DMC task in a fixed-rate control loop.
+//!
+//! Each tick: observe (render + preprocess for pixel policies, read the state for state
+//! policies), infer, actuate (the physics of `action_repeat` control steps). Ticks are due
+//! at `start + k·period` with period = control timestep × action repeat (the rate the
+//! policy was trained to act at), unless `--hz` or `--fast` says otherwise. At the end:
+//! episode returns, per-stage latency percentiles, wake-up jitter and deadline misses.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use dmc::video::GifRecorder;
+use dmc::{PixelEnv, PixelOptions, StateEnv};
+use runtime::schedule::{FixedRateScheduler, MonotonicClock, DEFAULT_SPIN};
+use runtime::stats::{LatencyRecorder, LoopReport};
+use runtime::{ElemType, ObsKind, Policy};
+use serde::Serialize;
+
+use super::ModelArgs;
+
+/// Arguments of `runtime run`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[command(flatten)]
+    model: ModelArgs,
+    /// Episodes to run.
+    #[arg(long, default_value_t = 1)]
+    episodes: usize,
+    /// Seed of the first episode (dm_control's task seed); later episodes continue it.
+    #[arg(long, default_value_t = 0)]
+    seed: u32,
+    /// Control rate in Hz (default: the task's, 1 / (control timestep × action repeat)).
+    #[arg(long, conflicts_with = "fast")]
+    hz: Option<f64>,
+    /// Run as fast as possible instead of in real time.
+    #[arg(long)]
+    fast: bool,
+    /// Write the first episode as a GIF (for state policies this adds a render per tick).
+    #[arg(long)]
+    gif: Option<PathBuf>,
+    /// Print one JSON object instead of tables.
+    #[arg(long)]
+    json: bool,
+    /// Frame look for pixel policies: dm_control (what DrQ-v2 trains on), no_shadows or fast.
+    #[arg(long, default_value = "dm_control")]
+    look: String,
+    /// Folder of the DMC XMLs (default: the repository's xml/).
+    #[arg(long)]
+    xml_dir: Option<PathBuf>,
+}
+
+/// The simulated task, seen the way the policy sees it.
+enum Plant {
+    /// Stacked frames; `floats` holds them as f32 for foreign models that take floats.
+    Pixels {
+        env: PixelEnv,
+        floats: Option<Vec<f32>>,
+    },
+    State {
+        env: StateEnv,
+        obs: Vec<f32>,
+    },
+}
+
+#[derive(Serialize)]
+struct Output {
+    task: String,
+    model: String,
+    engine: String,
+    episodes: Vec<f64>,
+    mean_return: f64,
+    #[serde(flatten)]
+    report: LoopReport,
+}
+
+/// Per-stage recorders.
+struct Stages {
+    render: LatencyRecorder,
+    preprocess: LatencyRecorder,
+    infer: LatencyRecorder,
+    actuate: LatencyRecorder,
+    tick: LatencyRecorder,
+    jitter: LatencyRecorder,
+}
+
+impl Stages {
+    fn new(capacity: usize) -> Stages {
+        let r = |name: &str| LatencyRecorder::with_capacity(name, capacity);
+        Stages {
+            render: r("render"),
+            preprocess: r("preprocess"),
+            infer: r("infer"),
+            actuate: r("actuate/step"),
+            tick: r("whole tick"),
+            jitter: r("wake-up jitter"),
+        }
+    }
+}
+
+fn check_bounds(policy: &Policy, low: &[f64], high: &[f64], task: &str) -> Result<()> {
+    let Some(meta) = &policy.info().metadata else {
+        return Ok(());
+    };
+    let close = |a: &[f32], b: &[f64]| {
+        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (*x as f64 - y).abs() < 1e-6)
+    };
+    if !close(&meta.action_low, low) || !close(&meta.action_high, high) {
+        bail!(
+            "the policy's action bounds {:?}..{:?} are not {task}'s {low:?}..{high:?}: it was exported for another task",
+            meta.action_low,
+            meta.action_high
+        );
+    }
+    Ok(())
+}
+
+/// `runtime run`.
+pub fn run(args: Args) -> Result<()> {
+    let mut policy = args.model.load()?;
+    let info = policy.info().clone();
+    let Some(task) = info.task.clone() else {
+        bail!(
+            "{} has no d3rq metadata naming its task: pass --task (e.g. --task cartpole_swingup)",
+            args.model.model.display()
+        );
+    };
+    let def = dmc::suite::get(&task)?;
+    let xml_dir = args
+        .xml_dir
+        .clone()
+        .unwrap_or_else(dmc::env::default_xml_dir);
+    let meta = info.metadata.as_ref();
+    let action_repeat = meta.map_or(2, |m| m.action_repeat as usize);
+    let look = dmc::Look::parse(&args.look).with_context(|| {
+        format!(
+            "unknown --look {}: use dm_control, no_shadows or fast",
+            args.look
+        )
+    })?;
+
+    let mut plant = match info.obs_kind {
+        ObsKind::Pixels => {
+            let shape = &info.input_shape;
+            if shape.len() != 4 || shape[1] % 3 != 0 || shape[2] != shape[3] {
+                bail!("pixel policy input {:?} is not [1, 3·stack, S, S]", shape);
+            }
+            let opts = PixelOptions {
+                size: shape[2] as u32,
+                frame_stack: shape[1] / 3,
+                action_repeat,
+                look,
+                camera: None,
+            };
+            let env = PixelEnv::new(def, &xml_dir, opts)?;
+            let floats = (info.input_type == ElemType::F32).then(|| vec![0.0; info.obs_len()]);
+            Plant::Pixels { env, floats }
+        }
+        ObsKind::State => {
+            let env = StateEnv::new(def, &xml_dir, action_repeat)?;
+            if env.observation_len() != info.obs_len() {
+                bail!(
+                    "{task} has {} state values, the policy takes {}",
+                    env.observation_len(),
+                    info.obs_len()
+                );
+            }
+            Plant::State {
+                obs: vec![0.0; env.observation_len()],
+                env,
+            }
+        }
+    };
+    let (env, action_len) = match &plant {
+        Plant::Pixels { env, .. } => (env.env(), env.action_len()),
+        Plant::State { env, .. } => (env.env(), env.action_len()),
+    };
+    if action_len != info.action_dim {
+        bail!(
+            "{task} has {action_len} actuators, the policy outputs {}",
+            info.action_dim
+        );
+    }
+    check_bounds(
+        &policy,
+        &env.action_spec().minimum,
+        &env.action_spec().maximum,
+        &task,
+    )?;
+    let control_dt = env.control_timestep() * action_repeat as f64;
+    let ticks_per_episode = (env.step_limit() as usize).div_ceil(action_repeat);
+    let period = match (args.fast, args.hz) {
+        (true, _) => Duration::ZERO,
+        (_, Some(hz)) if hz > 0.0 && hz.is_finite() => Duration::from_secs_f64(1.0 / hz),
+        (_, Some(hz)) => bail!("--hz must be a positive number, got {hz}"),
+        _ => Duration::from_secs_f64(control_dt),
+    };
+
+    // A renderer for the GIF of a state policy (pixel policies record their own frames).
+    let mut gif = args
+        .gif
+        .as_ref()
+        .map(|_| GifRecorder::new(84, 84, control_dt));
+    let mut gif_renderer = match (&plant, &gif) {
+        (Plant::State { env, .. }, Some(_)) => Some(mujoco::Renderer::new(
+            env.env().physics().model(),
+            mujoco::RenderOptions::new(84, 84),
+        )?),
+        _ => None,
+    };
+    let mut gif_frame = vec![0u8; 84 * 84 * 3];
+    let camera = mujoco::Camera::Fixed(def.pixel_camera);
+
+    let mut stages = Stages::new(ticks_per_episode * args.episodes.max(1));
+    let mut returns = Vec::with_capacity(args.episodes);
+    let mut action = vec![0f32; action_len];
+    let mut scheduler = FixedRateScheduler::new(MonotonicClock::new(), period, DEFAULT_SPIN);
+    for episode in 0..args.episodes.max(1) {
+        let seed = (episode == 0).then_some(args.seed);
+        match &mut plant {
+            Plant::Pixels { env, .. } => {
+                env.reset(seed)?;
+            }
+            Plant::State { env, obs } => obs.copy_from_slice(env.reset(seed)?.observation),
+        }
+        let mut episode_return = 0.0;
+        loop {
+            let tick_start = Instant::now();
+            // Observe.
+            match &mut plant {
+                Plant::Pixels { env, floats } => {
+                    let t = Instant::now();
+                    env.render_frame()?;
+                    let t2 = Instant::now();
+                    env.stack_frame();
+                    if let Some(f) = floats {
+                        for (dst, &src) in f.iter_mut().zip(env.observation()) {
+                            *dst = f32::from(src);
+                        }
+                    }
+                    stages.render.record(t2 - t);
+                    stages.preprocess.record(t2.elapsed());
+                    if let (Some(g), 0) = (gif.as_mut(), episode) {
+                        g.push(env.newest_rgb());
+                    }
+                }
+                Plant::State { env, .. } => {
+                    if let (Some(g), Some(r), 0) = (gif.as_mut(), gif_renderer.as_mut(), episode) {
+                        let t = Instant::now();
+                        r.render(
+                            env.env_mut().physics_mut().data_mut(),
+                            camera,
+                            &mut gif_frame,
+                        )?;
+                        stages.render.record(t.elapsed());
+                        g.push(&gif_frame);
+                    }
+                }
+            }
+            // Infer.
+            let t = Instant::now();
+            let out = match &plant {
+                Plant::Pixels {
+                    floats: Some(f), ..
+                } => policy.act(f.as_slice())?,
+                Plant::Pixels { env, .. } => policy.act(env.observation())?,
+                Plant::State { obs, .. } => policy.act(obs.as_slice())?,
+            };
+            action.copy_from_slice(out);
+            stages.infer.record(t.elapsed());
+            // Actuate: the physics of one agent step.
+            let t = Instant::now();
+            let (reward, last) = match &mut plant {
+                Plant::Pixels { env, .. } => {
+                    let (r, _, last) = env.apply_action(&action)?;
+                    (r, last)
+                }
+                Plant::State { env, obs } => {
+                    let s = env.step(&action)?;
+                    let (r, last) = (s.reward, s.last);
+                    obs.copy_from_slice(s.observation);
+                    (r, last)
+                }
+            };
+            stages.actuate.record(t.elapsed());
+            stages.tick.record(tick_start.elapsed());
+            episode_return += reward;
+            let tick = scheduler.wait_next();
+            if !tick.overrun {
+                stages.jitter.record(tick.lateness);
+            }
+            if last {
+                break;
+            }
+        }
+        returns.push(episode_return);
+    }
+
+    if let (Some(g), Some(path)) = (gif, args.gif.as_ref()) {
+        g.save(path)?;
+        if !args.json {
+            println!("wrote {} ({} frames)", path.display(), g.len());
+        }
+    }
+    let mut rows: Vec<&LatencyRecorder> = Vec::new();
+    for r in [
+        &stages.render,
+        &stages.preprocess,
+        &stages.infer,
+        &stages.actuate,
+        &stages.tick,
+    ] {
+        if !r.is_empty() {
+            rows.push(r);
+        }
+    }
+    let report = LoopReport::new(
+        &rows,
+        &stages.jitter,
+        stages.tick.len() as u64,
+        scheduler.overruns(),
+        scheduler.skipped(),
+        period,
+    );
+    let mean_return = returns.iter().sum::<f64>() / returns.len() as f64;
+    if args.json {
+        let out = Output {
+            task,
+            model: args.model.model.display().to_string(),
+            engine: format!("{:?}", info.engine),
+            episodes: returns,
+            mean_return,
+            report,
+        };
+        println!("{}", serde_json::to_string(&out)?);
+    } else {
+        println!(
+            "{task}: {} episode(s) with {} ({:?} engine)",
+            returns.len(),
+            args.model.model.display(),
+            info.engine
+        );
+        for (i, r) in returns.iter().enumerate() {
+            println!("  episode {i}: return {r:.1}");
+        }
+        println!("  mean return {mean_return:.1}\n");
+        print!("{}", report.to_table());
+    }
+    Ok(())
+}
