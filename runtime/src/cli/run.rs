@@ -54,7 +54,7 @@ pub struct Args {
 enum Plant {
     /// Stacked frames; `floats` holds them as f32 for foreign models that take floats.
     Pixels {
-        env: PixelEnv,
+        env: Box<PixelEnv>,
         floats: Option<Vec<f32>>,
     },
     State {
@@ -152,7 +152,7 @@ pub fn run(args: Args) -> Result<()> {
                 look,
                 camera: None,
             };
-            let env = PixelEnv::new(def, &xml_dir, opts)?;
+            let env = Box::new(PixelEnv::new(def, &xml_dir, opts)?);
             let floats = (info.input_type == ElemType::F32).then(|| vec![0.0; info.obs_len()]);
             Plant::Pixels { env, floats }
         }
