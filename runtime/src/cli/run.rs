@@ -58,7 +58,7 @@ enum Plant {
         floats: Option<Vec<f32>>,
     },
     State {
-        env: StateEnv,
+        env: Box<StateEnv>,
         obs: Vec<f32>,
     },
 }
@@ -157,7 +157,7 @@ pub fn run(args: Args) -> Result<()> {
             Plant::Pixels { env, floats }
         }
         ObsKind::State => {
-            let env = StateEnv::new(def, &xml_dir, action_repeat)?;
+            let env = Box::new(StateEnv::new(def, &xml_dir, action_repeat)?);
             if env.observation_len() != info.obs_len() {
                 bail!(
                     "{task} has {} state values, the policy takes {}",
