@@ -5,7 +5,8 @@
 //! Rooms: [`config`] (layered TOML), [`nets`] (encoder, actor, critic), [`distributional`]
 //! (support, C51 projection, losses), [`agent`] (update step), [`optim`] (Adam with visible
 //! state), [`augment`] (random shift), [`replay`] (frame store, sampling, prefetch thread),
-//! [`schedule`] (σ schedules), [`rng`] (serialisable RNG), [`device`] (CPU/CUDA, threads).
+//! [`schedule`] (σ schedules), [`rng`] (serialisable RNG), [`device`] (CPU/CUDA, threads),
+//! [`export`] (ONNX export of the policy).
 
 #![warn(missing_docs)]
 // `u64::is_multiple_of` is newer than the workspace's rust-version (1.85).
@@ -20,6 +21,7 @@ pub mod csv_log;
 pub mod device;
 pub mod distributional;
 pub mod env;
+pub mod export;
 pub mod fsio;
 pub mod nets;
 pub mod optim;

@@ -1,5 +1,5 @@
-//! `trainer`: trains D3rQ (or the DrQ-v2 baseline) on DMC tasks, benchmarks its update, and
-//! prints resolved configurations.
+//! `trainer`: trains D3rQ (or the DrQ-v2 baseline) on DMC tasks, benchmarks its update,
+//! prints resolved configurations, and exports trained policies to ONNX.
 
 // `u64::is_multiple_of` is newer than the workspace's rust-version (1.85).
 #![allow(clippy::manual_is_multiple_of)]
@@ -28,6 +28,8 @@ enum Command {
     /// Time one full update (batch 256, pixels by default) per compute variant, optionally
     /// against PyTorch in the same run.
     BenchUpdate(cli::bench_update::BenchArgs),
+    /// Export a run's policy (encoder + actor mean) to ONNX for the runtime.
+    Export(cli::export_cmd::ExportArgs),
 }
 
 /// libgomp (libtorch's OpenMP) spins its idle threads by default; on a machine shared with
@@ -61,6 +63,7 @@ fn main() -> Result<()> {
             print!("{}", config.to_toml());
         }
         Command::BenchUpdate(args) => cli::bench_update::run(args)?,
+        Command::Export(args) => cli::export_cmd::run(args)?,
     }
     Ok(())
 }

@@ -2,4 +2,5 @@
 
 pub mod bench_update;
 pub mod config_args;
+pub mod export_cmd;
 pub mod train_cmd;

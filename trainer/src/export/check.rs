@@ -1,0 +1,142 @@
+//! Checking an exported file against the network it came from: load it in the runtime (which
+//! also cross-checks its native engine against tract), then compare the runtime's actions
+//! with libtorch's forward on pseudo-random observations.
+
+use std::path::Path;
+
+use runtime::contract::{ObsKind, PolicyMetadata};
+use runtime::{EngineKind, LoadOptions};
+use tch::{Device, Tensor};
+
+use crate::agent::{HostObs, Policy};
+use crate::config::Precision;
+use crate::rng::Rng;
+
+/// Observations to feed both sides: uniform bytes (pixels) or standard normal floats (state),
+/// `n` of them one after another.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Observations {
+    /// `u8[n · C·H·W]`.
+    Pixels(Vec<u8>),
+    /// `f32[n · S]`.
+    State(Vec<f32>),
+}
+
+impl Observations {
+    /// `n` pseudo-random observations for the policy `meta` describes, from `seed`.
+    pub fn random(meta: &PolicyMetadata, n: usize, seed: u64) -> Self {
+        let len = n * meta.obs_shape.iter().product::<usize>();
+        let mut rng = Rng::new(seed);
+        match meta.obs_kind {
+            ObsKind::Pixels => {
+                Observations::Pixels((0..len).map(|_| rng.below(256) as u8).collect())
+            }
+            ObsKind::State => {
+                let mut v = vec![0.0; len];
+                rng.fill_normal(&mut v);
+                Observations::State(v)
+            }
+        }
+    }
+
+    /// Observation `i` of `n`.
+    fn get(&self, i: usize, n: usize) -> HostObs<'_> {
+        match self {
+            Observations::Pixels(v) => {
+                let k = v.len() / n;
+                HostObs::Pixels(&v[i * k..(i + 1) * k])
+            }
+            Observations::State(v) => {
+                let k = v.len() / n;
+                HostObs::State(&v[i * k..(i + 1) * k])
+            }
+        }
+    }
+}
+
+/// What a check found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Agreement {
+    /// Observations compared.
+    pub observations: usize,
+    /// Largest |runtime − libtorch| over every action element.
+    pub max_abs_diff: f32,
+    /// The engine the runtime chose.
+    pub engine: EngineKind,
+    /// Why the runtime did not use its native engine, if it did not.
+    pub native_unavailable: Option<String>,
+}
+
+/// libtorch's μ(enc(obs)) for `n` observations, `[n · A]`, computed in f32 on the CPU (a twin of
+/// the policy when it trains in bf16 or on a GPU: the exported graph is f32).
+pub fn reference_actions(
+    policy: &Policy,
+    obs: &Observations,
+    n: usize,
+) -> Result<Vec<f32>, tch::TchError> {
+    let needs_twin = policy.spec().precision != Precision::F32 || policy.device() != Device::Cpu;
+    let twin;
+    let policy = if needs_twin {
+        let mut spec = *policy.spec();
+        spec.precision = Precision::F32;
+        spec.channels_last = false;
+        let mut p = Policy::new(spec, Device::Cpu);
+        p.load_host_weights(&policy.host_weights()?)?;
+        twin = p;
+        &twin
+    } else {
+        policy
+    };
+    let shape = policy.spec().obs.batch_shape(n as i64);
+    let batch = match obs {
+        Observations::Pixels(v) => Tensor::f_from_slice(v)?.f_view(shape.as_slice())?,
+        Observations::State(v) => Tensor::f_from_slice(v)?.f_view(shape.as_slice())?,
+    };
+    Vec::<f32>::try_from(policy.act_mean(&batch).f_flatten(0, -1)?)
+}
+
+/// Loads `path` in the runtime for `meta.task`, checks that it reads back `meta` exactly, and
+/// compares its actions with `policy`'s on `n` observations from `seed`. `Err` says why the
+/// file is not right.
+pub fn check_file(
+    policy: &Policy,
+    meta: &PolicyMetadata,
+    path: &Path,
+    n: usize,
+    seed: u64,
+) -> Result<Agreement, String> {
+    let mut loaded = runtime::Policy::load_with(path, &LoadOptions::for_task(meta.task.clone()))
+        .map_err(|e| format!("the runtime refuses it: {e}"))?;
+    let info = loaded.info().clone();
+    if info.metadata.as_ref() != Some(meta) {
+        return Err(format!(
+            "its metadata reads back as {:?}, not {meta:?}",
+            info.metadata
+        ));
+    }
+    let obs = Observations::random(meta, n, seed);
+    let expected = reference_actions(policy, &obs, n).map_err(|e| format!("libtorch: {e}"))?;
+    let a = meta.action_dim();
+    let mut max_abs_diff = 0.0f32;
+    for i in 0..n {
+        let got = match obs.get(i, n) {
+            HostObs::Pixels(p) => loaded.act(p),
+            HostObs::State(s) => loaded.act(s),
+        }
+        .map_err(|e| format!("observation {i}: {e}"))?;
+        for (g, e) in got.iter().zip(&expected[i * a..(i + 1) * a]) {
+            let d = (g - e).abs();
+            // NaN compares false: count it as a disagreement.
+            if d.is_nan() {
+                return Err(format!("observation {i}: runtime {got:?}, libtorch NaN"));
+            }
+            max_abs_diff = max_abs_diff.max(d);
+        }
+    }
+    Ok(Agreement {
+        observations: n,
+        max_abs_diff,
+        engine: info.engine,
+        native_unavailable: info.native_unavailable,
+    })
+}

@@ -1,0 +1,197 @@
+//! What to export from a run: the checkpoint (the run's last one by default), the policy
+//! weights in it, and the metadata the run's configuration, counters, evaluation log and task
+//! give.
+
+use std::path::{Path, PathBuf};
+
+use runtime::contract::{self, ObsKind, PolicyMetadata};
+use tch::{Device, Tensor};
+
+use super::error::ExportError;
+use crate::agent::{AgentSpec, ObsShape, Policy};
+use crate::checkpoint::{self, Checkpoint, CHECKPOINT_FILE};
+use crate::config::{Config, ObsMode, Precision};
+use crate::csv_log::CsvLog;
+use crate::run_dir::EVAL_CSV;
+
+/// A policy ready to export.
+#[derive(Debug)]
+pub struct ExportSource {
+    /// The checkpoint it was read from.
+    pub checkpoint: PathBuf,
+    /// The run's configuration, as stored in the checkpoint.
+    pub config: Config,
+    /// Encoder and actor with the checkpoint's weights (f32, CPU).
+    pub policy: Policy,
+    /// The file's metadata.
+    pub metadata: PolicyMetadata,
+}
+
+/// The checkpoint to export: `checkpoint` if given, else the run directory's (a run keeps one,
+/// [`CHECKPOINT_FILE`], rewritten at every save, so it is the last).
+pub fn checkpoint_path(
+    run_dir: Option<&Path>,
+    checkpoint: Option<&Path>,
+) -> Result<PathBuf, ExportError> {
+    match (checkpoint, run_dir) {
+        (Some(file), _) => Ok(file.to_path_buf()),
+        (None, Some(dir)) => {
+            if !dir.is_dir() {
+                return Err(ExportError::Source {
+                    path: dir.to_path_buf(),
+                    reason: "not a directory; pass a run directory (runs/<task>/<stamp>_s<seed>)"
+                        .into(),
+                });
+            }
+            let file = dir.join(CHECKPOINT_FILE);
+            if !file.is_file() {
+                return Err(ExportError::Source {
+                    path: dir.to_path_buf(),
+                    reason: format!(
+                        "no {CHECKPOINT_FILE} in it: the run has not saved a checkpoint yet \
+                         (they are written every `checkpoint_every_frames` and at the end), \
+                         or this is not a run directory"
+                    ),
+                });
+            }
+            Ok(file)
+        }
+        (None, None) => Err(ExportError::Source {
+            path: PathBuf::from("."),
+            reason: "give a run directory (--run) or a checkpoint file (--checkpoint)".into(),
+        }),
+    }
+}
+
+/// Reads the checkpoint and builds the policy and its metadata. `run_dir` is where the
+/// evaluation log is looked for (default: the checkpoint's folder).
+pub fn load_source(
+    run_dir: Option<&Path>,
+    checkpoint: Option<&Path>,
+) -> Result<ExportSource, ExportError> {
+    let path = checkpoint_path(run_dir, checkpoint)?;
+    let ckpt = checkpoint::load(&path)?;
+    let config: Config =
+        toml::from_str(&ckpt.state.config_toml).map_err(|e| ExportError::Source {
+            path: path.clone(),
+            reason: format!(
+                "its stored configuration does not parse ({}); was it written by another \
+                 d3rq version?",
+                e.message()
+            ),
+        })?;
+    config.validate()?;
+
+    let def = dmc::suite::get(&config.task)?;
+    let env = dmc::Env::new(def, &crate::env::xml_dir())?;
+    let bounds = env.action_spec();
+    let obs = match config.obs {
+        ObsMode::Pixels => {
+            let side = dmc::PixelOptions::default().size as i64;
+            ObsShape::Pixels {
+                channels: (contract::CHANNELS_PER_FRAME * config.frame_stack) as i64,
+                height: side,
+                width: side,
+            }
+        }
+        ObsMode::State => ObsShape::State {
+            dim: env.observation_spec().len as i64,
+        },
+    };
+    let mut spec = AgentSpec::from_config(&config, obs, bounds.len());
+    // The exported graph is f32 whatever the training precision (bf16 convs keep f32 master
+    // weights, which are what the checkpoint holds).
+    spec.precision = Precision::F32;
+    spec.channels_last = false;
+    let mut policy = Policy::new(spec, Device::Cpu);
+    copy_policy_weights(&mut policy, &ckpt, &path, &config)?;
+
+    let frames_trained = ckpt.state.counters.global_step * config.action_repeat as u64;
+    let log_dir = match run_dir {
+        Some(d) => d.to_path_buf(),
+        None => path.parent().map(Path::to_path_buf).unwrap_or_default(),
+    };
+    let last_eval_return = last_eval_return(&log_dir.join(EVAL_CSV), ckpt.state.last_eval_frame);
+    let (obs_kind, obs_shape, frame_stack) = match obs {
+        ObsShape::Pixels {
+            channels,
+            height,
+            width,
+        } => (
+            ObsKind::Pixels,
+            vec![channels as usize, height as usize, width as usize],
+            config.frame_stack as u32,
+        ),
+        ObsShape::State { dim } => (ObsKind::State, vec![dim as usize], 1),
+    };
+    let metadata = PolicyMetadata {
+        task: config.task.clone(),
+        obs_kind,
+        obs_shape,
+        frame_stack,
+        action_repeat: config.action_repeat as u32,
+        action_low: bounds.minimum.iter().map(|&v| v as f32).collect(),
+        action_high: bounds.maximum.iter().map(|&v| v as f32).collect(),
+        frames_trained,
+        last_eval_return,
+        version: contract::PROJECT_VERSION.to_string(),
+    };
+    Ok(ExportSource {
+        checkpoint: path,
+        config,
+        policy,
+        metadata,
+    })
+}
+
+/// Copies the encoder and actor tensors of `ckpt` into `policy`, naming a missing or
+/// mis-shaped one.
+fn copy_policy_weights(
+    policy: &mut Policy,
+    ckpt: &Checkpoint,
+    path: &Path,
+    config: &Config,
+) -> Result<(), ExportError> {
+    let mut snapshot: Vec<(String, Tensor)> = Vec::new();
+    for (name, mine) in policy.named_weights() {
+        let Some(stored) = ckpt.tensor(&name) else {
+            return Err(ExportError::Source {
+                path: path.to_path_buf(),
+                reason: format!(
+                    "no tensor `{name}` in the checkpoint, which a {:?}-observation policy \
+                     for {} needs; is it a d3rq checkpoint of this version?",
+                    config.obs, config.task
+                ),
+            });
+        };
+        if stored.size() != mine.size() {
+            return Err(ExportError::Source {
+                path: path.to_path_buf(),
+                reason: format!(
+                    "tensor `{name}` has shape {:?}, but {} with {:?} observations and this \
+                     configuration needs {:?}; the task's model or the configuration changed \
+                     since the run",
+                    stored.size(),
+                    config.task,
+                    config.obs,
+                    mine.size()
+                ),
+            });
+        }
+        snapshot.push((name, stored.shallow_clone()));
+    }
+    policy.load_snapshot(&snapshot)?;
+    Ok(())
+}
+
+/// Mean return of the evaluation at `last_eval_frame` (the checkpoint's last one) in
+/// `eval_csv`; `None` when no evaluation ran before the checkpoint or the log lacks it.
+fn last_eval_return(eval_csv: &Path, last_eval_frame: Option<u64>) -> Option<f64> {
+    let frame = last_eval_frame?;
+    CsvLog::read_returns(eval_csv)
+        .iter()
+        .rev()
+        .find(|(f, _)| *f == frame)
+        .map(|&(_, r)| r)
+        .filter(|r| r.is_finite())
+}
