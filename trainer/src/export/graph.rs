@@ -45,16 +45,6 @@ impl GraphBuilder {
         output.to_string()
     }
 
-    /// Number of nodes so far.
-    pub fn len(&self) -> usize {
-        self.nodes.len()
-    }
-
-    /// Whether no node was added.
-    pub fn is_empty(&self) -> bool {
-        self.nodes.is_empty()
-    }
-
     /// The model: this graph between `input` and `output` (the last node must produce
     /// `output`'s name), with `metadata` as its properties.
     pub fn into_model(
