@@ -224,7 +224,8 @@ impl Data {
     pub fn try_clone(&self) -> Result<Data> {
         let mut out: *mut sys::mjData = std::ptr::null_mut();
         // SAFETY: model and data are valid and belong together.
-        let rc = unsafe { sys::mjguard_copy_data(self.model.as_ptr(), self.raw.as_ptr(), &mut out) };
+        let rc =
+            unsafe { sys::mjguard_copy_data(self.model.as_ptr(), self.raw.as_ptr(), &mut out) };
         guard::check(rc, "mj_copyData")?;
         let raw = NonNull::new(out).ok_or(Error::Mujoco {
             call: "mj_copyData",
