@@ -6,7 +6,9 @@ Formulation identical to the Rust agent: DrQ-v2 networks with both critic heads 
 matmuls, C51 projection, per-sample lower-mean target head, per-sample min in the actor loss,
 gradients taken with torch.autograd.grad w.r.t. exactly the parameters each optimiser steps
 (the actor loss does not fill the critic's .grad), Adam(lr 1e-4), EMA τ = 0.01. Variants:
-f32, bf16 (encoder under torch.autocast('cpu'/'cuda', bfloat16)), and -cl (channels-last).
+f32, bf16 (encoder under torch.autocast('cpu'/'cuda', bfloat16)), -cl (channels-last encoder),
+and +mlp16 (the Linear layers under autocast too; LayerNorm, softmax and losses in f32, as the
+Rust agent does).
 """
 import argparse
 import json
@@ -64,7 +66,8 @@ class Actor(nn.Module):
         self.apply(weight_init)
 
     def forward(self, h):
-        return torch.tanh(self.policy(self.trunk(h)))
+        x = torch.tanh(self.trunk[1](self.trunk[0](h).float()))
+        return torch.tanh(self.policy(x).float())
 
 
 class Critic(nn.Module):
@@ -77,7 +80,30 @@ class Critic(nn.Module):
         self.trunk.apply(weight_init)
 
     def forward(self, h, a):
-        return self.heads(torch.cat([self.trunk(h), a], dim=-1))
+        x = torch.tanh(self.trunk[1](self.trunk[0](h).float()))
+        return self.heads(torch.cat([x, a], dim=-1)).float()
+
+
+class RandomShiftsAug(nn.Module):
+    """DrQ-v2's augmentation as DrQ-v2 runs it: inside the learner's update, on the device."""
+
+    def __init__(self, pad):
+        super().__init__()
+        self.pad = pad
+
+    def forward(self, x):
+        n, c, h, w = x.size()
+        x = F.pad(x, (self.pad,) * 4, "replicate")
+        eps = 1.0 / (h + 2 * self.pad)
+        arange = torch.linspace(-1.0 + eps, 1.0 - eps, h + 2 * self.pad, device=x.device,
+                                dtype=x.dtype)[:h]
+        arange = arange.unsqueeze(0).repeat(h, 1).unsqueeze(2)
+        base_grid = torch.cat([arange, arange.transpose(1, 0)], dim=2)
+        base_grid = base_grid.unsqueeze(0).repeat(n, 1, 1, 1)
+        shift = torch.randint(0, 2 * self.pad + 1, size=(n, 1, 1, 2), device=x.device,
+                              dtype=x.dtype)
+        shift *= 2.0 / (h + 2 * self.pad)
+        return F.grid_sample(x, base_grid + shift, padding_mode="zeros", align_corners=False)
 
 
 def noisy_action(mu, noise, std, clip):
@@ -98,8 +124,11 @@ def project(probs, reward, discount, atoms, v_min, v_max, n):
 
 
 class Agent:
-    def __init__(self, obs_shape, a, distributional, device, bf16, channels_last, pixels):
+    def __init__(self, obs_shape, a, distributional, device, bf16, channels_last, pixels, mlp16,
+                 aug):
+        self.aug = RandomShiftsAug(4) if aug else None
         self.pixels, self.bf16, self.cl, self.device = pixels, bf16, channels_last, device
+        self.mlp = torch.autocast(device.type, dtype=torch.bfloat16, enabled=mlp16)
         self.distributional = distributional
         self.v_min, self.v_max, self.n = 0.0, 200.0, 51
         if pixels:
@@ -141,11 +170,14 @@ class Agent:
 
     def update(self, batch, std, clip=0.2, tau=0.01):
         obs, action, reward, discount, next_obs, tnoise, anoise = batch
+        if self.aug is not None:
+            obs, next_obs = self.aug(obs.float()), self.aug(next_obs.float())
         h = self.encode(obs)
         with torch.no_grad():
             hn = self.encode(next_obs)
-            an = noisy_action(self.actor(hn), tnoise, std, clip)
-            out = self.target(hn, an)
+            with self.mlp:
+                an = noisy_action(self.actor(hn), tnoise, std, clip)
+                out = self.target(hn, an)
             if self.distributional:
                 p = out.softmax(-1)
                 means = (p * self.atoms).sum(-1)
@@ -153,7 +185,8 @@ class Agent:
                 target = project(chosen, reward, discount, self.atoms, self.v_min, self.v_max, self.n)
             else:
                 target = reward + discount * out.squeeze(-1).amin(0)
-        out = self.critic(h, action)
+        with self.mlp:
+            out = self.critic(h, action)
         if self.distributional:
             closs = -(target.unsqueeze(0) * out.log_softmax(-1)).sum(-1).sum(0).mean()
         else:
@@ -167,8 +200,10 @@ class Agent:
         self.critic_opt.step()
 
         h = h.detach()
-        a = noisy_action(self.actor(h), anoise, std, clip)
-        aloss = -self.values(self.critic(h, a)).amin(0).mean()
+        with self.mlp:
+            a = noisy_action(self.actor(h), anoise, std, clip)
+            q_out = self.critic(h, a)
+        aloss = -self.values(q_out).amin(0).mean()
         aparams = list(self.actor.parameters())
         for p, g in zip(aparams, torch.autograd.grad(aloss, aparams)):
             p.grad = g
@@ -219,8 +254,11 @@ def main():
         variant, n = parts[0], int(parts[1])
         if variant not in agents:
             torch.manual_seed(0)
+            name, _, extra = variant.partition("@")
+            enc = name.split("+")[0]
             agents[variant] = Agent(obs_shape, a, args.critic == "distributional", device,
-                                    variant.startswith("bf16"), variant.endswith("-cl"), pixels)
+                                    enc.startswith("bf16"), enc.endswith("-cl"), pixels,
+                                    name.endswith("+mlp16"), extra == "aug" and pixels)
             batches[variant] = [make_batch(b, a, obs_shape, pixels, device) for _ in range(2)]
         agent, bs = agents[variant], batches[variant]
         times, loss = [], math.nan

@@ -46,14 +46,53 @@ pub enum DeviceChoice {
     Auto,
 }
 
-/// Numeric precision of the conv encoder's compute.
+/// Numeric precision of a part of the networks' compute.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Precision {
+    /// bf16 where the device computes it natively (a CPU with AVX512-BF16 or AMX), else f32;
+    /// f32 on CUDA (bf16 learning was measured on the CPU only). Resolved when a run starts.
+    Auto,
     /// Everything in f32.
     F32,
-    /// Encoder convolutions in bfloat16 with f32 master weights (autocast-style).
+    /// bfloat16 compute with f32 master weights (autocast-style): inputs and weights are cast
+    /// for the matmul / convolution, normalisation, softmax and losses stay f32.
     Bf16,
+}
+
+impl Precision {
+    /// The tensor kind of the compute (`Auto` unresolved computes in f32).
+    pub fn kind(self) -> tch::Kind {
+        match self {
+            Precision::Bf16 => tch::Kind::BFloat16,
+            Precision::F32 | Precision::Auto => tch::Kind::Float,
+        }
+    }
+
+    /// `Auto` made concrete for `device`; explicit choices are kept.
+    pub fn resolve(self, device: tch::Device) -> Precision {
+        match (self, device) {
+            (Precision::Auto, tch::Device::Cpu) if cpu_has_native_bf16() => Precision::Bf16,
+            (Precision::Auto, _) => Precision::F32,
+            (p, _) => p,
+        }
+    }
+}
+
+/// Whether this CPU computes bf16 natively (AVX512-BF16 or AMX-BF16): without it, libtorch
+/// emulates bf16 and it is slower than f32.
+pub fn cpu_has_native_bf16() -> bool {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .map(|info| {
+            info.lines()
+                .filter(|l| l.starts_with("flags"))
+                .take(1)
+                .any(|l| {
+                    l.split_whitespace()
+                        .any(|f| f == "avx512_bf16" || f == "amx_bf16")
+                })
+        })
+        .unwrap_or(false)
 }
 
 /// DrQ-v2's task difficulty, which sets the noise schedule and the training length.
@@ -122,6 +161,7 @@ pub struct Config {
     pub device: DeviceChoice,
     pub threads: usize,
     pub precision: Precision,
+    pub mlp_precision: Precision,
     pub channels_last: bool,
     pub runs_dir: PathBuf,
     pub save_gif: bool,

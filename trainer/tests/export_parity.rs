@@ -12,7 +12,7 @@ use tch::{Device, Tensor};
 use tract_onnx::pb;
 use trainer::agent::{Agent, AgentSpec, ObsShape, Policy};
 use trainer::checkpoint::{self, Counters, TrainState, CHECKPOINT_FILE};
-use trainer::config::{Config, UserLayers};
+use trainer::config::{Config, Precision, UserLayers};
 use trainer::csv_log::{CsvLog, Row};
 use trainer::export::{export_policy, export_policy_with, ExportError, ExportOptions};
 use trainer::rng::Rng;
@@ -22,11 +22,27 @@ use trainer::run_dir::EVAL_CSV;
 const TOLERANCE: f32 = 1e-5;
 const OBSERVATIONS: usize = 100;
 
-fn scratch(name: &str) -> PathBuf {
+/// A fresh scratch directory, removed when the test ends (also when it fails).
+struct Scratch(PathBuf);
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn scratch(name: &str) -> Scratch {
     let dir = std::env::temp_dir().join(format!("d3rq-export-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    dir
+    Scratch(dir)
 }
 
 fn config(task: &str, obs: &str) -> Config {
@@ -56,8 +72,21 @@ fn state_shape(task: &str) -> (ObsShape, usize) {
 /// last layer scaled so the actions spread over tanh's range as a trained policy's do (at
 /// init they stay within about ±0.1).
 fn random_policy(config: &Config, obs: ObsShape, actions: usize, seed: i64) -> Policy {
+    random_policy_with(f32_spec(config, obs, actions), seed)
+}
+
+/// The configuration's spec computing in f32: the parity tests compare with libtorch's f32
+/// forward (the default `auto` precision computes in bf16 on CPUs that have it).
+fn f32_spec(config: &Config, obs: ObsShape, actions: usize) -> AgentSpec {
+    let mut spec = AgentSpec::from_config(config, obs, actions);
+    spec.precision = Precision::F32;
+    spec.mlp_precision = Precision::F32;
+    spec
+}
+
+fn random_policy_with(spec: AgentSpec, seed: i64) -> Policy {
     tch::manual_seed(seed);
-    let policy = Policy::new(AgentSpec::from_config(config, obs, actions), Device::Cpu);
+    let policy = Policy::new(spec, Device::Cpu);
     tch::no_grad(|| {
         for (name, mut t) in policy.named_weights() {
             if name.ends_with(".bias") {
@@ -222,7 +251,6 @@ fn parity(config: &Config, task: &str, obs: ObsShape, actions: usize, name: &str
         native <= TOLERANCE,
         "native engine differs from tch by {native}"
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -327,7 +355,7 @@ fn the_file_follows_the_contract() {
     );
     assert_eq!(tensor_type(output), (DataType::Float as i32, vec![1, 6]));
     // Staged files are gone.
-    let names: Vec<_> = std::fs::read_dir(&dir)
+    let names: Vec<_> = std::fs::read_dir(&*dir)
         .unwrap()
         .map(|e| e.unwrap().file_name())
         .collect();
@@ -361,7 +389,6 @@ fn the_file_follows_the_contract() {
         tensor_type(&graph.input[0]),
         (DataType::Float as i32, vec![1, dim])
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -415,7 +442,6 @@ fn metadata_round_trips_and_a_wrong_task_is_refused() {
         loaded.info().metadata.as_ref().unwrap().last_eval_return,
         None
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -461,11 +487,10 @@ fn bad_exports_are_refused_and_leave_no_file() {
         "{text}"
     );
     assert_eq!(
-        std::fs::read_dir(&dir).unwrap().count(),
+        std::fs::read_dir(&*dir).unwrap().count(),
         0,
         "no file may be left"
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -486,8 +511,43 @@ fn a_tolerance_it_cannot_meet_keeps_the_old_file() {
     let err = export_policy_with(&policy, &meta, &path, &opts).unwrap_err();
     assert!(matches!(err, ExportError::Verify { .. }), "{err}");
     assert_eq!(std::fs::read(&path).unwrap(), b"previous");
-    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
-    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(std::fs::read_dir(&*dir).unwrap().count(), 1);
+}
+
+#[test]
+fn a_bf16_policy_exports_its_f32_master_weights() {
+    tch::set_num_threads(1);
+    let config = config("walker_walk", "pixels");
+    let obs = ObsShape::Pixels {
+        channels: 9,
+        height: 84,
+        width: 84,
+    };
+    let mut spec = f32_spec(&config, obs, 6);
+    spec.precision = Precision::Bf16;
+    spec.mlp_precision = Precision::Bf16;
+    let bf16 = random_policy_with(spec, 17);
+    let dir = scratch("bf16");
+    let path = dir.join("walker.onnx");
+    // The export's own check compares with the policy's f32 twin.
+    let report = export_policy(&bf16, &metadata("walker_walk", obs, 6), &path).unwrap();
+    assert!(report.max_abs_diff <= TOLERANCE, "{report:?}");
+
+    let mut f32_twin = Policy::new(f32_spec(&config, obs, 6), Device::Cpu);
+    f32_twin
+        .load_host_weights(&bf16.host_weights().unwrap())
+        .unwrap();
+    let (batch_tensor, batch) = random_batch(obs, 20, 5);
+    let expected = Vec::<f32>::try_from(f32_twin.act_mean(&batch_tensor).flatten(0, -1)).unwrap();
+    let (native, _) = runtime_max_diff(&path, EngineChoice::Native, &batch, 20, &expected);
+    let bf16_actions = Vec::<f32>::try_from(bf16.act_mean(&batch_tensor).flatten(0, -1)).unwrap();
+    let bf16_gap = bf16_actions
+        .iter()
+        .zip(&expected)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    println!("bf16 policy: max |native − f32 twin| {native:.3e}; bf16 forward is {bf16_gap:.3e} from f32");
+    assert!(native <= TOLERANCE, "{native}");
 }
 
 /// A run directory as training leaves it: config, checkpoint (every agent tensor, counters,
@@ -526,7 +586,9 @@ fn trainer_export_writes_a_run_policy() {
     let config = config("cartpole_swingup", "state");
     let (obs, actions) = state_shape("cartpole_swingup");
     tch::manual_seed(21);
-    let agent = Agent::new(AgentSpec::from_config(&config, obs, actions), Device::Cpu);
+    // The agent computes in f32 for the comparison below; the run's stored config keeps its
+    // default precision, which the export must override to f32 by itself.
+    let agent = Agent::new(f32_spec(&config, obs, actions), Device::Cpu);
     tch::no_grad(|| {
         for (name, mut t) in agent.policy.named_weights() {
             if name.ends_with(".bias") {
@@ -540,7 +602,7 @@ fn trainer_export_writes_a_run_policy() {
 
     let status = std::process::Command::new(env!("CARGO_BIN_EXE_trainer"))
         .args(["export", "--run"])
-        .arg(&run)
+        .arg(&*run)
         .arg("--out")
         .arg(&out)
         .env("OMP_WAIT_POLICY", "PASSIVE")
@@ -604,8 +666,6 @@ fn trainer_export_writes_a_run_policy() {
         .unwrap();
     assert_eq!(meta2.last_eval_return, None);
     assert_eq!(meta2.frames_trained, meta.frames_trained);
-    std::fs::remove_dir_all(&run).unwrap();
-    std::fs::remove_dir_all(&elsewhere).unwrap();
 }
 
 #[test]
@@ -613,7 +673,7 @@ fn trainer_export_names_what_is_missing() {
     let empty = scratch("empty-run");
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_trainer"))
         .args(["export", "--run"])
-        .arg(&empty)
+        .arg(&*empty)
         .args(["--out", "unused.onnx"])
         .env("OMP_WAIT_POLICY", "PASSIVE")
         .output()
@@ -626,7 +686,7 @@ fn trainer_export_names_what_is_missing() {
     std::fs::write(empty.join(CHECKPOINT_FILE), b"D3RQ").unwrap();
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_trainer"))
         .args(["export", "--run"])
-        .arg(&empty)
+        .arg(&*empty)
         .args(["--out", "unused.onnx"])
         .env("OMP_WAIT_POLICY", "PASSIVE")
         .output()
@@ -635,5 +695,4 @@ fn trainer_export_names_what_is_missing() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains(CHECKPOINT_FILE), "{stderr}");
     assert!(!Path::new("unused.onnx").exists());
-    std::fs::remove_dir_all(&empty).unwrap();
 }

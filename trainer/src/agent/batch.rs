@@ -31,8 +31,13 @@ fn obs_tensor(obs: &BatchObs, shape: &[i64]) -> Result<Tensor, TchError> {
 }
 
 impl Batch {
-    /// Builds the tensors of `host` on `device` (called on the sampler thread).
-    pub fn from_host(host: &HostBatch, device: Device) -> Result<Batch, TchError> {
+    /// Builds the tensors of `host` on `device` (called on the sampler thread). With
+    /// `channels_last`, pixel observations are laid out NHWC here, off the learner's thread.
+    pub fn from_host(
+        host: &HostBatch,
+        device: Device,
+        channels_last: bool,
+    ) -> Result<Batch, TchError> {
         let b = host.size as i64;
         let a = host.action_dim as i64;
         let shape: Vec<i64> = match host.layout {
@@ -55,9 +60,18 @@ impl Batch {
                 t.f_to_device(device)
             }
         };
+        let layout = |t: Tensor| -> Result<Tensor, TchError> {
+            if channels_last && t.dim() == 4 {
+                t.f_permute([0, 2, 3, 1])?
+                    .f_contiguous()?
+                    .f_permute([0, 3, 1, 2])
+            } else {
+                Ok(t)
+            }
+        };
         Ok(Batch {
-            obs: to(obs_tensor(&host.obs, &shape)?)?,
-            next_obs: to(obs_tensor(&host.next_obs, &shape)?)?,
+            obs: to(layout(obs_tensor(&host.obs, &shape)?)?)?,
+            next_obs: to(layout(obs_tensor(&host.next_obs, &shape)?)?)?,
             action: to(Tensor::f_from_slice(&host.action)?.f_view([b, a])?)?,
             reward: to(Tensor::f_from_slice(&host.reward)?.f_to_kind(Kind::Float)?)?,
             discount: to(Tensor::f_from_slice(&host.discount)?)?,

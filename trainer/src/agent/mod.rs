@@ -128,6 +128,7 @@ impl Agent {
                 spec.feature_dim,
                 spec.hidden_dim,
                 spec.critic_outputs(),
+                spec.mlp_precision.kind(),
             )
         };
         let critic_vs = VarStore::new(device);

@@ -59,6 +59,7 @@ impl Policy {
             spec.action_dim,
             spec.feature_dim,
             spec.hidden_dim,
+            spec.mlp_precision.kind(),
         );
         Self {
             spec,

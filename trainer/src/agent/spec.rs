@@ -59,6 +59,8 @@ pub struct AgentSpec {
     pub stddev_clip: f64,
     /// Encoder compute precision.
     pub precision: Precision,
+    /// Precision of the Linear layers (trunks, policy, critic heads).
+    pub mlp_precision: Precision,
     /// Encoder memory format.
     pub channels_last: bool,
 }
@@ -84,7 +86,9 @@ impl AgentSpec {
             lr: config.lr,
             critic_tau: config.critic_tau,
             stddev_clip: config.stddev_clip,
-            precision: config.precision,
+            // Unresolved `auto` takes the CPU's answer; a run resolves it for its device first.
+            precision: config.precision.resolve(tch::Device::Cpu),
+            mlp_precision: config.mlp_precision.resolve(tch::Device::Cpu),
             channels_last: config.channels_last,
         }
     }

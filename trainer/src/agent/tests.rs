@@ -20,6 +20,7 @@ fn spec(obs: ObsShape, critic: CriticKind) -> AgentSpec {
         critic_tau: 0.01,
         stddev_clip: 0.3,
         precision: Precision::F32,
+        mlp_precision: Precision::F32,
         channels_last: false,
     }
 }
@@ -251,4 +252,84 @@ fn bf16_and_channels_last_encoders_match_f32() {
         );
         assert_eq!(h2.kind(), Kind::Float);
     }
+}
+
+#[test]
+fn bf16_mlp_matches_f32_and_still_learns() {
+    crate::test_threads();
+    tch::manual_seed(8);
+    let state = ObsShape::State { dim: 5 };
+    let base = Agent::new(spec(state, CriticKind::Distributional), Device::Cpu);
+    let mut s16 = spec(state, CriticKind::Distributional);
+    s16.mlp_precision = Precision::Bf16;
+    let mut half = Agent::new(s16, Device::Cpu);
+    let weights = base.state_tensors();
+    half.load_state(|n| weights.iter().find(|(k, _)| k == n).map(|(_, t)| t))
+        .unwrap();
+    let batch = state_batch(16, 1.0, 0.9);
+    let mu = base.policy.act_mean(&batch.obs);
+    let mu16 = half.policy.act_mean(&batch.obs);
+    assert_eq!(mu16.kind(), Kind::Float);
+    assert!(
+        max_abs(&(&mu16 - &mu)) < 0.03,
+        "actor outputs differ by {}",
+        max_abs(&(&mu16 - &mu))
+    );
+    let q = tch::no_grad(|| base.critic_forward(&batch.obs, &batch.action));
+    let q16 = tch::no_grad(|| half.critic_forward(&batch.obs, &batch.action));
+    assert!(
+        max_abs(&(&q16 - &q)) < 0.05,
+        "critic logits differ by {}",
+        max_abs(&(&q16 - &q))
+    );
+    // And it learns the fixed target as the f32 agent does.
+    let target = state_batch(32, 3.0, 0.0);
+    let mut last = None;
+    for _ in 0..400 {
+        last = Some(half.update(&target, 0.2).unwrap().values().unwrap());
+    }
+    let v = last.unwrap();
+    assert!(
+        (v.q_mean - 3.0).abs() < 0.15,
+        "bf16 MLP: Q {} after 400 updates",
+        v.q_mean
+    );
+}
+
+#[test]
+fn encoder_equals_drqv2_normalise_then_convolve() {
+    crate::test_threads();
+    tch::manual_seed(9);
+    let pix = ObsShape::Pixels {
+        channels: 9,
+        height: 84,
+        width: 84,
+    };
+    let policy = Policy::new(spec(pix, CriticKind::Distributional), Device::Cpu);
+    let obs = Tensor::randint(256, [2, 9, 84, 84], (Kind::Uint8, Device::Cpu));
+    // DrQ-v2's Encoder.forward written out: obs / 255 − 0.5, then conv + ReLU four times.
+    let weights = policy.named_weights();
+    let w = |name: &str| {
+        weights
+            .iter()
+            .find(|(k, _)| k == name)
+            .map(|(_, t)| t.shallow_clone())
+            .unwrap()
+    };
+    // Non-zero biases, so that the folded bias is checked too.
+    tch::no_grad(|| {
+        for i in [0, 2, 4, 6] {
+            let _ = w(&format!("encoder.convnet.{i}.bias")).uniform_(-0.2, 0.2);
+        }
+    });
+    let mut x = obs.to_kind(Kind::Float) / 255.0 - 0.5;
+    for (i, stride) in [(0, 2), (2, 1), (4, 1), (6, 1)] {
+        let weight = w(&format!("encoder.convnet.{i}.weight"));
+        let bias = w(&format!("encoder.convnet.{i}.bias"));
+        x = x.conv2d(&weight, Some(&bias), [stride], [0], [1], 1).relu();
+    }
+    let reference = x.reshape([2, -1]);
+    let ours = tch::no_grad(|| policy.encode(&obs));
+    let d = max_abs(&(&ours - &reference)) / max_abs(&reference);
+    assert!(d < 1e-5, "relative difference {d}");
 }

@@ -47,22 +47,31 @@ pub struct BenchArgs {
     /// libtorch intra-op threads (0: libtorch's default); PyTorch gets the same number.
     #[arg(long, default_value_t = 0)]
     threads: usize,
-    /// Comma-separated variants: f32, bf16, f32-cl, bf16-cl (cl = channels-last encoder).
-    #[arg(long, default_value = "f32,bf16,f32-cl,bf16-cl")]
+    /// Comma-separated variants: encoder f32, bf16, f32-cl, bf16-cl (cl = channels-last),
+    /// each optionally with +mlp16 (Linear layers in bf16 too). State obs: f32, f32+mlp16.
+    #[arg(long, default_value = "f32,bf16,f32-cl,bf16-cl,bf16-cl+mlp16")]
     variants: String,
     /// Python with torch 2.11 (trainer/bench/setup_torch_venv.sh prints it).
     #[arg(long)]
     pytorch: Option<PathBuf>,
 }
 
-fn parse_variant(v: &str) -> Result<(Precision, bool)> {
-    Ok(match v {
+/// (encoder precision, channels-last, MLP precision) of a variant name.
+fn parse_variant(v: &str) -> Result<(Precision, bool, Precision)> {
+    let (encoder, mlp) = match v.strip_suffix("+mlp16") {
+        Some(e) => (e, Precision::Bf16),
+        None => (v, Precision::F32),
+    };
+    let (p, cl) = match encoder {
         "f32" => (Precision::F32, false),
         "bf16" => (Precision::Bf16, false),
         "f32-cl" => (Precision::F32, true),
         "bf16-cl" => (Precision::Bf16, true),
-        other => bail!("unknown variant `{other}`: use f32, bf16, f32-cl or bf16-cl"),
-    })
+        other => {
+            bail!("unknown variant `{other}`: use f32, bf16, f32-cl or bf16-cl, optionally +mlp16")
+        }
+    };
+    Ok((p, cl, mlp))
 }
 
 /// A batch of random pixels or states (an update's cost does not depend on the values).
@@ -104,8 +113,18 @@ impl RustCase {
     fn new(name: &str, spec: AgentSpec, device: Device, batch: usize) -> Self {
         tch::manual_seed(0);
         let agent = Agent::new(spec, device);
+        // As the sampler thread delivers them: NHWC already when the encoder is channels-last.
         let batches = (0..2)
-            .map(|_| random_batch(spec.obs, batch as i64, spec.action_dim, device))
+            .map(|_| {
+                let mut b = random_batch(spec.obs, batch as i64, spec.action_dim, device);
+                if spec.channels_last && b.obs.dim() == 4 {
+                    let nhwc =
+                        |t: &Tensor| t.permute([0, 2, 3, 1]).contiguous().permute([0, 3, 1, 2]);
+                    b.obs = nhwc(&b.obs);
+                    b.next_obs = nhwc(&b.next_obs);
+                }
+                b
+            })
             .collect();
         Self {
             name: name.to_string(),
@@ -268,7 +287,7 @@ fn time_sampling(
     for i in 0..args.warmup + args.rounds * args.per_round {
         let t0 = Instant::now();
         let host = replay.sample(args.batch, true, &mut rng)?;
-        let batch = Batch::from_host(&host, device)?;
+        let batch = Batch::from_host(&host, device, config.channels_last)?;
         sync(device);
         drop(batch);
         if i >= args.warmup {
@@ -315,13 +334,14 @@ pub fn run(args: BenchArgs) -> Result<()> {
         .map(str::trim)
         .filter(|v| !v.is_empty())
     {
-        let (precision, channels_last) = parse_variant(v)?;
-        if config.obs == ObsMode::State && v != "f32" {
-            continue; // no encoder: the variants do not apply
+        let (precision, channels_last, mlp_precision) = parse_variant(v)?;
+        if config.obs == ObsMode::State && (precision != Precision::F32 || channels_last) {
+            continue; // no encoder: only the MLP precision applies
         }
         let mut c = config.clone();
         c.precision = precision;
         c.channels_last = channels_last;
+        c.mlp_precision = mlp_precision;
         cases.push(RustCase::new(
             v,
             AgentSpec::from_config(&c, obs, action_dim),
@@ -347,12 +367,20 @@ pub fn run(args: BenchArgs) -> Result<()> {
     if let Some(t) = &torch {
         println!("PyTorch: {}", t.banner);
     }
+    // PyTorch runs each variant twice: the identical learner work (augmentation already in
+    // the batch, as the Rust sampler thread delivers it) and DrQ-v2's learner, which pads and
+    // grid-samples both observation batches inside the update.
+    let pixels = config.obs == ObsMode::Pixels;
     let mut torch_ms: Vec<Vec<f64>> = vec![Vec::new(); cases.len()];
+    let mut torch_aug_ms: Vec<Vec<f64>> = vec![Vec::new(); cases.len()];
     let mut torch_loss = vec![f64::NAN; cases.len()];
     for case in cases.iter_mut() {
         case.run(args.warmup, false, device)?;
         if let Some(t) = &mut torch {
             t.run(&case.name, args.warmup)?;
+            if pixels {
+                t.run(&format!("{}@aug", case.name), args.warmup)?;
+            }
         }
     }
     for round in 0..args.rounds {
@@ -362,6 +390,10 @@ pub fn run(args: BenchArgs) -> Result<()> {
                 let (ms, loss) = t.run(&case.name, args.per_round)?;
                 torch_ms[i].extend(ms);
                 torch_loss[i] = loss;
+                if pixels {
+                    let (ms, _) = t.run(&format!("{}@aug", case.name), args.per_round)?;
+                    torch_aug_ms[i].extend(ms);
+                }
             }
         }
         eprintln!(
@@ -374,22 +406,25 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let sampling = stats(&time_sampling(&config, obs, action_dim, &args, device)?);
     println!("load average after {}", load_average());
     println!();
-    println!("| variant | Rust (tch) ms: median [p10, p90] | speed-up vs Rust f32 | PyTorch ms: median [p10, p90] | PyTorch / Rust | critic loss after (Rust, PyTorch) |");
-    println!("|---|---|---|---|---|---|");
+    println!("| variant | Rust (tch) ms: median [p10, p90] | speed-up vs Rust f32 | PyTorch, same learner work: ms | PyTorch / Rust | PyTorch + DrQ-v2's in-update aug: ms | that / Rust | critic loss after (Rust, PyTorch) |");
+    println!("|---|---|---|---|---|---|---|---|");
     let base = cases.first().map(|c| stats(&c.ms).0).unwrap_or(f64::NAN);
     for (i, case) in cases.iter().enumerate() {
         let (m, lo, hi) = stats(&case.ms);
-        let (tm, tlo, thi) = stats(&torch_ms[i]);
-        let (tcell, ratio) = if torch.is_some() {
+        let cells = |ms: &[f64]| {
+            if ms.is_empty() {
+                return ("—".to_string(), "—".to_string());
+            }
+            let (tm, tlo, thi) = stats(ms);
             (
                 format!("{tm:.0} [{tlo:.0}, {thi:.0}]"),
                 format!("{:.2}×", tm / m),
             )
-        } else {
-            ("—".into(), "—".into())
         };
+        let (tcell, ratio) = cells(&torch_ms[i]);
+        let (acell, aratio) = cells(&torch_aug_ms[i]);
         println!(
-            "| {} | {m:.0} [{lo:.0}, {hi:.0}] | {:.2}× | {tcell} | {ratio} | {:.4}, {:.4} |",
+            "| {} | {m:.0} [{lo:.0}, {hi:.0}] | {:.2}× | {tcell} | {ratio} | {acell} | {aratio} | {:.4}, {:.4} |",
             case.name,
             base / m,
             case.loss,
@@ -397,7 +432,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         );
     }
     println!(
-        "| sampler thread: sample + stack + shift + tensors, batch {} | {:.1} [{:.1}, {:.1}] | | | | |",
+        "| sampler thread: sample + stack + shift + tensors, batch {} | {:.1} [{:.1}, {:.1}] | | | | | | |",
         args.batch, sampling.0, sampling.1, sampling.2
     );
     Ok(())

@@ -67,18 +67,23 @@ pub struct Agreement {
     pub native_unavailable: Option<String>,
 }
 
-/// libtorch's μ(enc(obs)) for `n` observations, `[n · A]`, computed in f32 on the CPU (a twin of
-/// the policy when it trains in bf16 or on a GPU: the exported graph is f32).
+/// libtorch's μ(enc(obs)) for `n` observations, `[n · A]`, computed in f32 on the CPU (an f32
+/// twin of the policy when it computes in bf16 or lives on a GPU: the exported graph is the f32
+/// network of the master weights, so that is what it must match).
 pub fn reference_actions(
     policy: &Policy,
     obs: &Observations,
     n: usize,
 ) -> Result<Vec<f32>, tch::TchError> {
-    let needs_twin = policy.spec().precision != Precision::F32 || policy.device() != Device::Cpu;
+    let spec = policy.spec();
+    let needs_twin = spec.precision != Precision::F32
+        || spec.mlp_precision != Precision::F32
+        || policy.device() != Device::Cpu;
     let twin;
     let policy = if needs_twin {
-        let mut spec = *policy.spec();
+        let mut spec = *spec;
         spec.precision = Precision::F32;
+        spec.mlp_precision = Precision::F32;
         spec.channels_last = false;
         let mut p = Policy::new(spec, Device::Cpu);
         p.load_host_weights(&policy.host_weights()?)?;

@@ -99,9 +99,10 @@ pub fn load_source(
         },
     };
     let mut spec = AgentSpec::from_config(&config, obs, bounds.len());
-    // The exported graph is f32 whatever the training precision (bf16 convs keep f32 master
-    // weights, which are what the checkpoint holds).
+    // The exported graph is f32 whatever the training precision (bf16 compute keeps f32
+    // master weights, which are what the checkpoint holds).
     spec.precision = Precision::F32;
+    spec.mlp_precision = Precision::F32;
     spec.channels_last = false;
     let mut policy = Policy::new(spec, Device::Cpu);
     copy_policy_weights(&mut policy, &ckpt, &path, &config)?;

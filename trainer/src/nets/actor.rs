@@ -1,7 +1,7 @@
 //! The actor: trunk Linear → LayerNorm → Tanh, then Linear ReLU Linear ReLU Linear, μ = tanh.
 
 use tch::nn::Path;
-use tch::Tensor;
+use tch::{Kind, Tensor};
 
 use super::layers::{LayerNorm, Linear};
 
@@ -14,6 +14,8 @@ pub struct Actor {
     pub norm: LayerNorm,
     /// `policy.0`, `policy.2`, `policy.4`.
     pub policy: [Linear; 3],
+    /// Compute kind of the Linear layers (f32, or bf16 autocast-style).
+    kind: Kind,
 }
 
 impl Actor {
@@ -24,6 +26,7 @@ impl Actor {
         action_dim: i64,
         feature_dim: i64,
         hidden_dim: i64,
+        kind: Kind,
     ) -> Self {
         let trunk = path / "trunk";
         let policy = path / "policy";
@@ -35,14 +38,17 @@ impl Actor {
                 Linear::new(&policy, "2", hidden_dim, hidden_dim),
                 Linear::new(&policy, "4", hidden_dim, action_dim),
             ],
+            kind,
         }
     }
 
-    /// μ(h) in [-1, 1], `[B, A]`.
+    /// μ(h) in [-1, 1], `f32[B, A]`. LayerNorm and the output tanh run in f32.
     pub fn mean(&self, h: &Tensor) -> Tensor {
-        let x = self.norm.forward(&self.trunk.forward(h)).tanh();
-        let x = self.policy[0].forward(&x).relu();
-        let x = self.policy[1].forward(&x).relu();
-        self.policy[2].forward(&x).tanh()
+        let k = self.kind;
+        let x = self.trunk.forward_in(h, k).to_kind(Kind::Float);
+        let x = self.norm.forward(&x).tanh();
+        let x = self.policy[0].forward_in(&x, k).relu();
+        let x = self.policy[1].forward_in(&x, k).relu();
+        self.policy[2].forward_in(&x, k).to_kind(Kind::Float).tanh()
     }
 }

@@ -3,7 +3,7 @@
 //! together as batched matmuls. `out` is the number of atoms (distributional) or 1 (scalar).
 
 use tch::nn::Path;
-use tch::Tensor;
+use tch::{Kind, Tensor};
 
 use super::layers::{LayerNorm, Linear, ParallelLinear};
 
@@ -19,6 +19,8 @@ pub struct Critic {
     pub norm: LayerNorm,
     /// `heads.0`, `heads.2`, `heads.4`.
     pub heads: [ParallelLinear; 3],
+    /// Compute kind of the Linear layers (f32, or bf16 autocast-style).
+    kind: Kind,
 }
 
 impl Critic {
@@ -30,6 +32,7 @@ impl Critic {
         feature_dim: i64,
         hidden_dim: i64,
         outputs: i64,
+        kind: Kind,
     ) -> Self {
         let trunk = path / "trunk";
         let heads = path / "heads";
@@ -41,15 +44,20 @@ impl Critic {
                 ParallelLinear::new(&heads, "2", HEADS, hidden_dim, hidden_dim),
                 ParallelLinear::new(&heads, "4", HEADS, hidden_dim, outputs),
             ],
+            kind,
         }
     }
 
-    /// Head outputs `[K, B, out]` at encoded observations `h: [B, repr]` and actions `[B, A]`.
+    /// Head outputs `f32[K, B, out]` at encoded observations `h: [B, repr]` and actions
+    /// `[B, A]`. LayerNorm runs in f32 and the outputs are returned in f32 (softmax and losses
+    /// stay f32).
     pub fn forward(&self, h: &Tensor, action: &Tensor) -> Tensor {
-        let x = self.norm.forward(&self.trunk.forward(h)).tanh();
+        let k = self.kind;
+        let x = self.trunk.forward_in(h, k).to_kind(Kind::Float);
+        let x = self.norm.forward(&x).tanh();
         let x = Tensor::cat(&[&x, action], 1);
-        let x = self.heads[0].forward(&x).relu();
-        let x = self.heads[1].forward(&x).relu();
-        self.heads[2].forward(&x)
+        let x = self.heads[0].forward_in(&x, k).relu();
+        let x = self.heads[1].forward_in(&x, k).relu();
+        self.heads[2].forward_in(&x, k).to_kind(Kind::Float)
     }
 }

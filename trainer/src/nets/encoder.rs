@@ -66,18 +66,32 @@ impl Encoder {
     }
 
     /// Encodes `[B, C, H, W]` observations (u8 or float pixel values in 0..=255) to
-    /// `f32[B, repr_dim]`.
+    /// `f32[B, repr_dim]`: conv(x/255 − 0.5), ReLU, three more conv + ReLU, flatten.
+    ///
+    /// The normalisation is folded into the first convolution, which is linear and unpadded:
+    /// conv(x/255 − 0.5; W, b) = conv(x; W/255, b − ½ ΣW), so the input needs one cast (u8 to
+    /// the compute kind, exact for 0..=255) instead of three elementwise passes. The parameters
+    /// are still W and b (what checkpoints and the ONNX export hold). A batch that the sampler
+    /// already laid out channels-last is used as is.
     pub fn forward(&self, obs: &Tensor) -> Tensor {
-        let kind = match self.precision {
-            Precision::F32 => Kind::Float,
-            Precision::Bf16 => Kind::BFloat16,
-        };
-        let mut x = (obs.to_kind(Kind::Float) / 255.0 - 0.5).to_kind(kind);
+        let kind = self.precision.kind();
+        let mut x = obs.to_kind(kind);
         if self.channels_last {
             x = to_channels_last(&x);
         }
-        for conv in &self.convs {
-            x = conv.forward(&x, kind, self.channels_last).relu();
+        for (i, conv) in self.convs.iter().enumerate() {
+            x = if i == 0 {
+                let w = &conv.weight / 255.0;
+                let b = &conv.bias
+                    - conv
+                        .weight
+                        .sum_dim_intlist([1, 2, 3].as_slice(), false, Kind::Float)
+                        * 0.5;
+                Conv3x3::apply(&x, &w, &b, conv.stride, kind, self.channels_last)
+            } else {
+                conv.forward(&x, kind, self.channels_last)
+            }
+            .relu();
         }
         // reshape follows the logical NCHW order whatever the memory format.
         x.to_kind(Kind::Float).reshape([x.size()[0], -1])

@@ -27,9 +27,18 @@ impl Linear {
         }
     }
 
-    /// Applies the layer.
+    /// Applies the layer in f32.
     pub fn forward(&self, x: &Tensor) -> Tensor {
         x.linear(&self.weight, Some(&self.bias))
+    }
+
+    /// Applies the layer computing in `kind` (input and weights cast; output in `kind`).
+    pub fn forward_in(&self, x: &Tensor, kind: Kind) -> Tensor {
+        if kind == Kind::Float {
+            return self.forward(&x.to_kind(Kind::Float));
+        }
+        x.to_kind(kind)
+            .linear(&self.weight.to_kind(kind), Some(&self.bias.to_kind(kind)))
     }
 }
 
@@ -89,12 +98,30 @@ impl Conv3x3 {
     /// Applies the convolution with its weights cast to `kind` (f32 master weights; a bf16
     /// `kind` gives autocast-style mixed precision, the cast's backward returns f32 grads).
     pub fn forward(&self, x: &Tensor, kind: Kind, channels_last: bool) -> Tensor {
-        let mut w = self.weight.to_kind(kind);
+        Self::apply(
+            x,
+            &self.weight,
+            &self.bias,
+            self.stride,
+            kind,
+            channels_last,
+        )
+    }
+
+    /// A 3×3 unpadded convolution of `x` with (f32) `weight` and `bias` cast to `kind`.
+    pub fn apply(
+        x: &Tensor,
+        weight: &Tensor,
+        bias: &Tensor,
+        stride: i64,
+        kind: Kind,
+        channels_last: bool,
+    ) -> Tensor {
+        let mut w = weight.to_kind(kind);
         if channels_last {
             w = to_channels_last(&w);
         }
-        let b = self.bias.to_kind(kind);
-        x.conv2d(&w, Some(&b), [self.stride], [0], [1], 1)
+        x.conv2d(&w, Some(&bias.to_kind(kind)), [stride], [0], [1], 1)
     }
 }
 
@@ -137,13 +164,16 @@ impl ParallelLinear {
         }
     }
 
-    /// Applies every head.
-    pub fn forward(&self, x: &Tensor) -> Tensor {
+    /// Applies every head, computing in `kind` (output in `kind`).
+    pub fn forward_in(&self, x: &Tensor, kind: Kind) -> Tensor {
         let x = if x.dim() == 2 {
             x.unsqueeze(0)
         } else {
             x.shallow_clone()
         };
-        x.matmul(&self.weight) + &self.bias
+        if kind == Kind::Float {
+            return x.to_kind(Kind::Float).matmul(&self.weight) + &self.bias;
+        }
+        x.to_kind(kind).matmul(&self.weight.to_kind(kind)) + self.bias.to_kind(kind)
     }
 }

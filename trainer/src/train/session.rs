@@ -108,13 +108,16 @@ impl Session {
     /// Opens a new run (`resume` = None) or continues the run in `resume`. `probe` is an
     /// environment of the task, used for its shapes.
     pub fn open(
-        config: Config,
+        mut config: Config,
         resume: Option<&Path>,
         probe: &dyn AgentEnv,
         show_progress: bool,
     ) -> Result<Session, TrainError> {
         device::set_threads(config.threads);
         let device = device::select_device(config.device)?;
+        // The run records the precisions it really used.
+        config.precision = config.precision.resolve(device);
+        config.mlp_precision = config.mlp_precision.resolve(device);
         let schedule = config.schedule()?;
         let spec = AgentSpec::from_config(&config, probe.obs_shape(), probe.action_dim());
         tch::manual_seed(config.seed as i64);
@@ -199,12 +202,19 @@ impl Session {
         let bytes_per = Replay::bytes_per_slot(layout, probe.action_dim());
         let fill = (config.replay_capacity as u64).min(config.train_steps() + 1000);
         progress.note(&format!(
-            "run {}\n  {} {:?} obs, {:?} critic, {} on {}; replay capacity {} × {} B = {:.2} GB \
-             (this run fills {:.2} GB{})",
+            "run {}\n  {} {:?} obs, {:?} critic, encoder {:?}{}, MLPs {:?}; {} on {}; replay \
+             capacity {} × {} B = {:.2} GB (this run fills {:.2} GB{})",
             dir.display(),
             config.task,
             config.obs,
             config.critic,
+            config.precision,
+            if config.channels_last {
+                " channels-last"
+            } else {
+                ""
+            },
+            config.mlp_precision,
             if config.actors == 1 {
                 "1 actor (synchronous)".to_string()
             } else {
@@ -319,13 +329,14 @@ impl Session {
     /// Starts the sampler thread for this run.
     pub fn prefetcher(&self) -> Prefetcher<Batch> {
         let device = self.device;
+        let channels_last = self.config.channels_last;
         Prefetcher::spawn(
             Arc::clone(&self.replay),
             self.config.batch_size,
             self.config.obs == ObsMode::Pixels,
             self.sampler_rng.clone(),
             self.config.prefetch_batches,
-            move |host| Batch::from_host(&host, device),
+            move |host| Batch::from_host(&host, device, channels_last),
         )
     }
 
