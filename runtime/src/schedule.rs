@@ -110,6 +110,14 @@ impl<C: Clock> FixedRateScheduler<C> {
         }
     }
 
+    /// Re-anchors the grid: the next tick is due one period from now. For a pause that is
+    /// not part of the control (a reset between episodes, writing a recording), so it is
+    /// neither counted as an overrun nor made up for. The counters are kept.
+    pub fn restart(&mut self) {
+        self.start = self.clock.now();
+        self.index = 0;
+    }
+
     /// The period between deadlines.
     pub fn period(&self) -> Duration {
         self.period
@@ -276,6 +284,23 @@ mod tests {
             );
         }
         assert_eq!(s.overruns(), 0);
+    }
+
+    #[test]
+    fn restart_moves_the_grid_without_counting_the_pause() {
+        let mut s = scheduler(0);
+        work(&mut s, 3 * MS);
+        assert!(!s.wait_next().overrun);
+        // A 95 ms pause between episodes, then a restart: no overrun, no skipped deadline,
+        // and the next tick is due one period after the restart.
+        work(&mut s, 95 * MS);
+        s.restart();
+        let anchor = s.start();
+        work(&mut s, 3 * MS);
+        let t = s.wait_next();
+        assert!(!t.overrun, "{t:?}");
+        assert_eq!(t.deadline, anchor + 10 * MS);
+        assert_eq!((s.overruns(), s.skipped()), (0, 0));
     }
 
     #[test]

@@ -36,7 +36,8 @@ pub struct Args {
     /// Run as fast as possible instead of in real time.
     #[arg(long)]
     fast: bool,
-    /// Write the first episode as a GIF (for state policies this adds a render per tick).
+    /// Write the first episode as a GIF (state policies: rendered after the episode from the
+    /// recorded joint positions, outside the control ticks).
     #[arg(long)]
     gif: Option<PathBuf>,
     /// Print one JSON object instead of tables.
@@ -196,20 +197,21 @@ pub fn run(args: Args) -> Result<()> {
         _ => Duration::from_secs_f64(control_dt),
     };
 
-    // A renderer for the GIF of a state policy (pixel policies record their own frames).
-    let mut gif = args
-        .gif
-        .as_ref()
-        .map(|_| GifRecorder::new(84, 84, control_dt));
-    let mut gif_renderer = match (&plant, &gif) {
-        (Plant::State { env, .. }, Some(_)) => Some(mujoco::Renderer::new(
-            env.env().physics().model(),
-            mujoco::RenderOptions::new(84, 84),
-        )?),
-        _ => None,
+    // The GIF: pixel policies record the frames they see; a state policy's ticks only record
+    // qpos (no rendering in the loop), and the frames are rendered after the episode.
+    let mut gif = args.gif.as_ref().map(|_| match &plant {
+        Plant::Pixels { env, .. } => {
+            let side = env.options().size;
+            GifRecorder::new(side, side, control_dt)
+        }
+        Plant::State { .. } => GifRecorder::new(STATE_GIF_SIDE, STATE_GIF_SIDE, control_dt),
+    });
+    let mut qpos_log: Vec<f64> = match (&plant, &gif) {
+        (Plant::State { env, .. }, Some(_)) => {
+            Vec::with_capacity((ticks_per_episode + 1) * env.env().physics().model().nq())
+        }
+        _ => Vec::new(),
     };
-    let mut gif_frame = vec![0u8; 84 * 84 * 3];
-    let camera = mujoco::Camera::Fixed(def.pixel_camera);
 
     let mut stages = Stages::new(ticks_per_episode * args.episodes.max(1));
     let mut returns = Vec::with_capacity(args.episodes);
@@ -224,6 +226,8 @@ pub fn run(args: Args) -> Result<()> {
             Plant::State { env, obs } => obs.copy_from_slice(env.reset(seed)?.observation),
         }
         let mut episode_return = 0.0;
+        // The reset (and a GIF written after the previous episode) is not a control tick.
+        scheduler.restart();
         loop {
             let tick_start = Instant::now();
             // Observe.
@@ -245,15 +249,8 @@ pub fn run(args: Args) -> Result<()> {
                     }
                 }
                 Plant::State { env, .. } => {
-                    if let (Some(g), Some(r), 0) = (gif.as_mut(), gif_renderer.as_mut(), episode) {
-                        let t = Instant::now();
-                        r.render(
-                            env.env_mut().physics_mut().data_mut(),
-                            camera,
-                            &mut gif_frame,
-                        )?;
-                        stages.render.record(t.elapsed());
-                        g.push(&gif_frame);
+                    if gif.is_some() && episode == 0 {
+                        qpos_log.extend_from_slice(env.env().physics().data().qpos());
                     }
                 }
             }
@@ -294,6 +291,9 @@ pub fn run(args: Args) -> Result<()> {
             }
         }
         returns.push(episode_return);
+        if let (Plant::State { env, .. }, Some(g), 0) = (&mut plant, gif.as_mut(), episode) {
+            render_states(env, def.pixel_camera, &qpos_log, g)?;
+        }
     }
 
     if let (Some(g), Some(path)) = (gif, args.gif.as_ref()) {
@@ -345,6 +345,34 @@ pub fn run(args: Args) -> Result<()> {
         }
         println!("  mean return {mean_return:.1}\n");
         print!("{}", report.to_table());
+    }
+    Ok(())
+}
+
+/// Side of the frames of a state policy's GIF (rendered offline, so larger than the 84 px a
+/// pixel policy sees; DMC models keep MuJoCo's default 640×480 offscreen buffer).
+const STATE_GIF_SIDE: u32 = 240;
+
+/// Renders the recorded joint positions (`nq` per tick) of an episode into `gif`.
+fn render_states(
+    env: &mut StateEnv,
+    camera: usize,
+    qpos_log: &[f64],
+    gif: &mut GifRecorder,
+) -> Result<()> {
+    let physics = env.env_mut().physics_mut();
+    let nq = physics.model().nq();
+    let mut renderer = mujoco::Renderer::new(
+        physics.model(),
+        mujoco::RenderOptions::new(STATE_GIF_SIDE, STATE_GIF_SIDE),
+    )?;
+    let mut frame = vec![0u8; (STATE_GIF_SIDE * STATE_GIF_SIDE * 3) as usize];
+    let data = physics.data_mut();
+    for qpos in qpos_log.chunks_exact(nq.max(1)) {
+        data.set_qpos(qpos)?;
+        data.forward()?;
+        renderer.render(data, mujoco::Camera::Fixed(camera), &mut frame)?;
+        gif.push(&frame);
     }
     Ok(())
 }
