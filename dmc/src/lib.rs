@@ -22,6 +22,7 @@ pub mod suite;
 pub mod task;
 pub mod vec_env;
 pub mod video;
+pub mod worker;
 
 pub use env::{ActionSpec, Env, StepType, TimeStep};
 pub use error::{Error, Result};

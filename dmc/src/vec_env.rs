@@ -1,35 +1,21 @@
-//! [`VecPixelEnv`]: N pixel environments stepped in parallel, one worker thread each
-//! (each thread owns its env and its GL context). Buffers travel between the caller and
-//! the workers by move, so a step allocates nothing.
+//! [`VecPixelEnv`]: N pixel environments of one task stepped in parallel, on N threads
+//! ([`VecPixelEnv::new`]) or in N worker processes ([`VecPixelEnv::spawn_processes`]).
+//!
+//! Threads are the simple choice, but they do not scale rendering: Mesa's llvmpipe has one
+//! rasterizer per screen and OSMesa one screen per process, so the threads' frames are
+//! rasterized one at a time. Worker processes each have their own, and their frames/s grow
+//! with the workers up to the cores. Both give the same observations, rewards and errors.
 
-use std::path::{Path, PathBuf};
-use std::sync::mpsc::{channel, Receiver, Sender};
-use std::thread::JoinHandle;
+mod processes;
+mod threads;
+pub(crate) mod wire;
+
+use std::path::Path;
+use std::process::Command;
 
 use crate::error::{Error, Result};
-use crate::pixel_env::{PixelEnv, PixelOptions};
+use crate::pixel_env::PixelOptions;
 use crate::task::TaskDef;
-
-enum Command {
-    Reset(Option<u32>),
-    Step(Vec<f32>),
-}
-
-struct Reply {
-    /// The action buffer, handed back for reuse.
-    action: Vec<f32>,
-    observation: Vec<u8>,
-    reward: f64,
-    discount: f64,
-    last: bool,
-    error: Option<Error>,
-}
-
-struct Worker {
-    commands: Sender<(Command, Vec<u8>)>,
-    replies: Receiver<Reply>,
-    thread: Option<JoinHandle<()>>,
-}
 
 /// The per-env results of a vectorised step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -42,15 +28,19 @@ pub struct StepResult {
     pub last: bool,
 }
 
-/// N pixel environments of one task on N threads.
+enum Backend {
+    Threads(threads::Threads),
+    Processes(processes::Processes),
+}
+
+/// N pixel environments of one task, each on its own thread or in its own process.
 pub struct VecPixelEnv {
-    workers: Vec<Worker>,
+    backend: Backend,
+    n: usize,
     /// Observations of all envs, `[n, 3·stack, size, size]`.
     observations: Vec<u8>,
     obs_len: usize,
     action_len: usize,
-    spare_obs: Vec<Vec<u8>>,
-    spare_actions: Vec<Vec<f32>>,
     results: Vec<StepResult>,
 }
 
@@ -62,37 +52,51 @@ impl VecPixelEnv {
         options: PixelOptions,
         n: usize,
     ) -> Result<VecPixelEnv> {
-        let mut workers = Vec::with_capacity(n);
-        let mut sizes = None;
-        for i in 0..n.max(1) {
-            let (cmd_tx, cmd_rx) = channel::<(Command, Vec<u8>)>();
-            let (rep_tx, rep_rx) = channel::<Reply>();
-            let (ready_tx, ready_rx) = channel::<Result<(usize, usize)>>();
-            let (dir, opts): (PathBuf, PixelOptions) = (xml_dir.to_path_buf(), options.clone());
-            let thread = std::thread::Builder::new()
-                .name(format!("dmc-env-{i}"))
-                .spawn(move || worker_loop(def, &dir, opts, cmd_rx, rep_tx, ready_tx))
-                .map_err(|e| Error::Reset {
-                    task: def.name(),
-                    reason: format!("cannot start worker thread: {e}"),
-                })?;
-            let shape = ready_rx.recv().map_err(|_| Error::Reset {
-                task: def.name(),
-                reason: "worker thread died while starting".into(),
-            })??;
-            sizes = Some(shape);
-            workers.push(Worker {
-                commands: cmd_tx,
-                replies: rep_rx,
-                thread: Some(thread),
-            });
-        }
-        let (obs_len, action_len) = sizes.expect("at least one worker");
-        let n = workers.len();
-        Ok(VecPixelEnv {
+        let (threads, obs_len, action_len) = threads::Threads::new(def, xml_dir, options, n)?;
+        Ok(VecPixelEnv::with(
+            Backend::Threads(threads),
+            n,
+            obs_len,
+            action_len,
+        ))
+    }
+
+    /// `n` copies of task `def`, each in its own worker process started with `command`: a
+    /// program that calls [`crate::worker::serve`] with its stdin and stdout, such as
+    /// `dmc worker` (`Command::new("dmc").arg("worker")`). Its stdin, stdout and stderr
+    /// are replaced by pipes; its environment gets `LP_NUM_THREADS=1` when `n` reaches
+    /// the number of cores, unless that variable is set here or on `command` already.
+    /// All workers start at once; this returns when every one has built its env.
+    ///
+    /// A worker that cannot start, exits, crashes or writes anything but the protocol
+    /// gives an [`Error::Reset`] naming the worker (index and pid), how its process
+    /// ended and the end of its stderr — for that call and every later one. Dropping the
+    /// env stops the workers (killing any that do not exit within a second) and reaps them.
+    pub fn spawn_processes(
+        def: &'static TaskDef,
+        xml_dir: &Path,
+        options: PixelOptions,
+        n: usize,
+        command: Command,
+    ) -> Result<VecPixelEnv> {
+        let (procs, obs_len, action_len) =
+            processes::Processes::spawn(def, xml_dir, options, n, command)?;
+        Ok(VecPixelEnv::with(
+            Backend::Processes(procs),
+            n,
+            obs_len,
+            action_len,
+        ))
+    }
+
+    fn with(backend: Backend, n: usize, obs_len: usize, action_len: usize) -> VecPixelEnv {
+        let n = n.max(1);
+        VecPixelEnv {
+            backend,
+            n,
             observations: vec![0; n * obs_len],
-            spare_obs: (0..n).map(|_| vec![0; obs_len]).collect(),
-            spare_actions: (0..n).map(|_| vec![0.0; action_len]).collect(),
+            obs_len,
+            action_len,
             results: vec![
                 StepResult {
                     reward: 0.0,
@@ -101,20 +105,17 @@ impl VecPixelEnv {
                 };
                 n
             ],
-            workers,
-            obs_len,
-            action_len,
-        })
+        }
     }
 
     /// Number of environments.
     pub fn len(&self) -> usize {
-        self.workers.len()
+        self.n
     }
 
     /// Whether there are none (never: at least one is made).
     pub fn is_empty(&self) -> bool {
-        self.workers.is_empty()
+        self.n == 0
     }
 
     /// Values per observation.
@@ -127,137 +128,45 @@ impl VecPixelEnv {
         self.action_len
     }
 
+    /// The worker processes' ids in env order (`None` for the thread backend), e.g. to
+    /// pin them to cores or watch them.
+    pub fn worker_pids(&self) -> Option<Vec<u32>> {
+        match &self.backend {
+            Backend::Threads(_) => None,
+            Backend::Processes(p) => Some(p.pids()),
+        }
+    }
+
     /// Resets every env; env i gets `seeds[i]` (or continues its generator).
     pub fn reset(&mut self, seeds: &[Option<u32>]) -> Result<&[u8]> {
-        for (i, w) in self.workers.iter().enumerate() {
-            let buf = std::mem::take(&mut self.spare_obs[i]);
-            send(w, Command::Reset(seeds.get(i).copied().flatten()), buf)?;
+        let (obs, results) = (&mut self.observations, &mut self.results);
+        match &mut self.backend {
+            Backend::Threads(t) => t.reset(seeds, obs, results)?,
+            Backend::Processes(p) => p.reset(seeds, obs, results)?,
         }
-        self.collect()?;
         Ok(&self.observations)
     }
 
     /// Steps every env with its slice of `actions` (`n × action_len`, in [-1, 1]).
+    /// An action of the wrong length is refused before any env moves; a non-finite one
+    /// is refused by its env (which stays as it was) after the others have stepped.
     pub fn step(&mut self, actions: &[f32]) -> Result<(&[u8], &[StepResult])> {
-        if actions.len() != self.len() * self.action_len {
+        if actions.len() != self.n * self.action_len {
             return Err(Error::BadAction {
                 task: "vectorised env".into(),
                 reason: format!(
                     "{} values given, expected {} envs × {}",
                     actions.len(),
-                    self.len(),
+                    self.n,
                     self.action_len
                 ),
             });
         }
-        for (i, w) in self.workers.iter().enumerate() {
-            let mut a = std::mem::take(&mut self.spare_actions[i]);
-            a.copy_from_slice(&actions[i * self.action_len..(i + 1) * self.action_len]);
-            let buf = std::mem::take(&mut self.spare_obs[i]);
-            send(w, Command::Step(a), buf)?;
+        let (obs, results) = (&mut self.observations, &mut self.results);
+        match &mut self.backend {
+            Backend::Threads(t) => t.step(actions, obs, results)?,
+            Backend::Processes(p) => p.step(actions, obs, results)?,
         }
-        self.collect()?;
         Ok((&self.observations, &self.results))
-    }
-
-    /// Gathers all replies (even after an error, so every buffer comes back).
-    fn collect(&mut self) -> Result<()> {
-        let mut first_error = None;
-        for (i, w) in self.workers.iter().enumerate() {
-            let reply = w.replies.recv().map_err(|_| dead())?;
-            self.observations[i * self.obs_len..(i + 1) * self.obs_len]
-                .copy_from_slice(&reply.observation);
-            self.results[i] = StepResult {
-                reward: reply.reward,
-                discount: reply.discount,
-                last: reply.last,
-            };
-            self.spare_obs[i] = reply.observation;
-            if !reply.action.is_empty() {
-                self.spare_actions[i] = reply.action;
-            }
-            if first_error.is_none() {
-                first_error = reply.error;
-            }
-        }
-        first_error.map_or(Ok(()), Err)
-    }
-}
-
-fn dead() -> Error {
-    Error::Reset {
-        task: "vectorised env".into(),
-        reason: "a worker thread stopped".into(),
-    }
-}
-
-fn send(w: &Worker, cmd: Command, buf: Vec<u8>) -> Result<()> {
-    w.commands.send((cmd, buf)).map_err(|_| dead())
-}
-
-fn worker_loop(
-    def: &'static TaskDef,
-    xml_dir: &Path,
-    options: PixelOptions,
-    commands: Receiver<(Command, Vec<u8>)>,
-    replies: Sender<Reply>,
-    ready: Sender<Result<(usize, usize)>>,
-) {
-    let mut env = match PixelEnv::new(def, xml_dir, options) {
-        Ok(env) => {
-            let _ = ready.send(Ok((env.observation().len(), env.action_len())));
-            env
-        }
-        Err(e) => {
-            let _ = ready.send(Err(e));
-            return;
-        }
-    };
-    while let Ok((cmd, mut obs)) = commands.recv() {
-        let (result, action) = match cmd {
-            Command::Reset(seed) => (
-                env.reset(seed).map(|s| (s.reward, s.discount, s.last)),
-                Vec::new(),
-            ),
-            Command::Step(action) => (
-                env.step(&action).map(|s| (s.reward, s.discount, s.last)),
-                action,
-            ),
-        };
-        obs.copy_from_slice(env.observation());
-        let reply = match result {
-            Ok((reward, discount, last)) => Reply {
-                action,
-                observation: obs,
-                reward,
-                discount,
-                last,
-                error: None,
-            },
-            Err(e) => Reply {
-                action,
-                observation: obs,
-                reward: 0.0,
-                discount: 1.0,
-                last: false,
-                error: Some(e),
-            },
-        };
-        if replies.send(reply).is_err() {
-            return;
-        }
-    }
-}
-
-impl Drop for VecPixelEnv {
-    fn drop(&mut self) {
-        for w in &mut self.workers {
-            // Closing the command channel ends the worker's loop.
-            let (tx, _) = channel();
-            drop(std::mem::replace(&mut w.commands, tx));
-            if let Some(t) = w.thread.take() {
-                let _ = t.join();
-            }
-        }
     }
 }

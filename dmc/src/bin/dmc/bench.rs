@@ -178,7 +178,22 @@ fn state(args: &BenchArgs, dir: &std::path::Path) -> Result<Vec<Value>> {
     Ok(rows)
 }
 
-/// Pixel-env agent steps/s (action repeat 2 + one 84x84 frame), 1 and N workers.
+/// Agent steps/s summed over the envs of `venv`.
+fn vec_rate(args: &BenchArgs, mut venv: VecPixelEnv) -> Result<f64> {
+    let n = venv.len();
+    venv.reset(&vec![None; n])?;
+    let actions = vec![0.1f32; n * venv.action_len()];
+    rate(args.seconds, args.chunks, || {
+        let (_, results) = venv.step(&actions)?;
+        if results.iter().any(|r| r.last) {
+            venv.reset(&vec![None; n])?;
+        }
+        Ok(n as u64)
+    })
+}
+
+/// Pixel-env agent steps/s (action repeat 2 + one 84x84 frame): one env, and N envs on
+/// N threads and in N worker processes (`dmc worker`).
 fn pixels(args: &BenchArgs, dir: &std::path::Path) -> Result<Vec<Value>> {
     let workers = args
         .workers
@@ -205,18 +220,17 @@ fn pixels(args: &BenchArgs, dir: &std::path::Path) -> Result<Vec<Value>> {
                 Ok(1)
             })?;
             drop(env);
-            let mut venv = VecPixelEnv::new(def, dir, opts, workers)?;
-            venv.reset(&vec![None; workers])?;
-            let actions = vec![0.1f32; workers * venv.action_len()];
-            let many = rate(args.seconds, args.chunks, || {
-                let (_, results) = venv.step(&actions)?;
-                if results.iter().any(|r| r.last) {
-                    venv.reset(&vec![None; workers])?;
-                }
-                Ok(workers as u64)
-            })?;
+            let threads = VecPixelEnv::new(def, dir, opts.clone(), workers)?;
+            let threads = vec_rate(args, threads)?;
+            let mut worker = std::process::Command::new(std::env::current_exe()?);
+            worker.arg("worker");
+            let procs = VecPixelEnv::spawn_processes(def, dir, opts, workers, worker)?;
+            let procs = vec_rate(args, procs)?;
             row[format!("{name}_fps_1")] = json!(one);
-            row[format!("{name}_fps_n")] = json!(many);
+            row[format!("{name}_fps_n_threads")] = json!(threads);
+            row[format!("{name}_fps_n_procs")] = json!(procs);
+            // The key before there were two backends (bench/ratio_table.py reads it).
+            row[format!("{name}_fps_n")] = json!(threads);
         }
         rows.push(row);
     }
@@ -298,23 +312,35 @@ pub fn bench(args: BenchArgs) -> Result<()> {
         }
     }
     if let Some(rows) = out["pixels"].as_array() {
-        println!("\npixel env: agent steps/s (action repeat 2 + one 84x84 frame)");
+        println!("\npixel env: agent steps/s (action repeat 2 + one 84x84 frame), one env and");
         println!(
-            "{:20} {:>12} {:>12} {:>12} {:>12} {:>12} {:>12}",
-            "task",
-            "default x1",
-            "default xN",
-            "no shadow x1",
-            "no shadow xN",
-            "fast x1",
-            "fast xN"
+            "N envs on N threads or in N worker processes (llvmpipe rasterizes one frame at a"
         );
+        println!("time per process, so only processes scale)");
+        let looks = [
+            ("default", "default"),
+            ("no_shadows", "no shadow"),
+            ("fast", "fast"),
+        ];
+        let (mut groups, mut columns) = (format!("{:20}", ""), format!("{:20}", "task"));
+        for (_, label) in looks {
+            groups += &format!(" {label:^35}");
+            for col in ["x1", "xN threads", "xN procs"] {
+                columns += &format!(" {col:>11}");
+            }
+        }
+        println!("{}\n{columns}", groups.trim_end());
         for r in rows {
-            let looks = ["default", "no_shadows", "fast"];
             let cells: Vec<String> = looks
                 .iter()
-                .flat_map(|l| [get(r, &format!("{l}_fps_1")), get(r, &format!("{l}_fps_n"))])
-                .map(|v| format!("{v:>12.1}"))
+                .flat_map(|(l, _)| {
+                    [
+                        get(r, &format!("{l}_fps_1")),
+                        get(r, &format!("{l}_fps_n_threads")),
+                        get(r, &format!("{l}_fps_n_procs")),
+                    ]
+                })
+                .map(|v| format!("{v:>11.1}"))
                 .collect();
             println!(
                 "{:20} {}   (N = {})",

@@ -30,6 +30,9 @@ enum Command {
     Render(rollout::RenderArgs),
     /// Benchmark physics, rendering and environments; prints a table.
     Bench(bench::BenchArgs),
+    /// Serve one pixel env over stdin/stdout for `VecPixelEnv::spawn_processes` (internal).
+    #[command(hide = true)]
+    Worker,
 }
 
 /// The XML folder: `--xml-dir`, else our own `xml/`.
@@ -70,5 +73,10 @@ fn main() -> Result<()> {
         Command::Rollout(args) => rollout::rollout(args),
         Command::Render(args) => rollout::render(args),
         Command::Bench(args) => bench::bench(args),
+        // stdout carries the protocol: nothing else may print to it.
+        Command::Worker => Ok(dmc::worker::serve(
+            std::io::stdin().lock(),
+            std::io::stdout().lock(),
+        )?),
     }
 }
