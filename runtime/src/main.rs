@@ -35,6 +35,13 @@ enum Command {
 }
 
 fn main() -> anyhow::Result<()> {
+    // Output piped into `head` and the like should end the program quietly, as for other
+    // command-line tools, instead of panicking on the closed pipe (Rust ignores SIGPIPE).
+    // SAFETY: restoring the default disposition of SIGPIPE at the start of `main`, before any
+    // thread is spawned; no handler is installed.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     match Cli::parse().command {
         Command::Infer(a) => cli::infer::run(a),
         Command::Bench(a) => cli::bench::run(a),
