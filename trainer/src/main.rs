@@ -30,6 +30,9 @@ enum Command {
     BenchUpdate(cli::bench_update::BenchArgs),
     /// Export a run's policy (encoder + actor mean) to ONNX for the runtime.
     Export(cli::export_cmd::ExportArgs),
+    /// Check that a faster precision (default: bf16 channels-last encoder) learns as f32 does:
+    /// same batches side by side, against the spread that other batches cause.
+    PrecisionCheck(cli::precision_check::PrecisionArgs),
 }
 
 /// libgomp (libtorch's OpenMP) spins its idle threads by default; on a machine shared with
@@ -64,6 +67,7 @@ fn main() -> Result<()> {
         }
         Command::BenchUpdate(args) => cli::bench_update::run(args)?,
         Command::Export(args) => cli::export_cmd::run(args)?,
+        Command::PrecisionCheck(args) => cli::precision_check::run(args)?,
     }
     Ok(())
 }

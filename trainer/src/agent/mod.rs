@@ -264,6 +264,15 @@ impl Agent {
         });
     }
 
+    /// Q values `[K, B]` of the online critic for raw observations and actions (the expectation
+    /// of each head's distribution, or its scalar), without gradients.
+    pub fn q_values(&self, obs: &Tensor, action: &Tensor) -> Tensor {
+        tch::no_grad(|| {
+            let h = self.policy.encode(obs);
+            self.head_values(&self.critic.forward(&h, action))
+        })
+    }
+
     /// Critic outputs `[K, B, out]` (logits or values) at encoded `h` and actions.
     pub fn critic_forward(&self, h: &Tensor, action: &Tensor) -> Tensor {
         self.critic.forward(h, action)

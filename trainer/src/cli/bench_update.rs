@@ -57,7 +57,7 @@ pub struct BenchArgs {
 }
 
 /// (encoder precision, channels-last, MLP precision) of a variant name.
-fn parse_variant(v: &str) -> Result<(Precision, bool, Precision)> {
+pub(crate) fn parse_variant(v: &str) -> Result<(Precision, bool, Precision)> {
     let (encoder, mlp) = match v.strip_suffix("+mlp16") {
         Some(e) => (e, Precision::Bf16),
         None => (v, Precision::F32),

@@ -3,4 +3,5 @@
 pub mod bench_update;
 pub mod config_args;
 pub mod export_cmd;
+pub mod precision_check;
 pub mod train_cmd;
