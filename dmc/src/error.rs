@@ -55,6 +55,15 @@ pub enum Error {
         /// Why.
         reason: String,
     },
+    /// A worker of a vectorised env (thread or process) could not start, died, or answered
+    /// what the protocol does not allow.
+    #[error("{worker}: {reason}")]
+    Worker {
+        /// Which worker: task, index and, for processes, pid.
+        worker: String,
+        /// What happened, and the fix where there is one.
+        reason: String,
+    },
     /// A task wrote a different number of observation values than its spec declares (a bug).
     #[error("{task}: observation has {got} values, its spec declares {expected}")]
     ObservationSize {

@@ -69,7 +69,7 @@ impl VecPixelEnv {
     /// All workers start at once; this returns when every one has built its env.
     ///
     /// A worker that cannot start, exits, crashes or writes anything but the protocol
-    /// gives an [`Error::Reset`] naming the worker (index and pid), how its process
+    /// gives an [`Error::Worker`] naming the worker (index and pid), how its process
     /// ended and the end of its stderr — for that call and every later one. Dropping the
     /// env stops the workers (killing any that do not exit within a second) and reaps them.
     pub fn spawn_processes(

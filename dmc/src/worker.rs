@@ -71,8 +71,8 @@ pub fn serve(input: impl Read, output: impl Write) -> Result<(), WorkerError> {
             send_error(
                 &mut out,
                 &mut buf,
-                &Error::Reset {
-                    task: "dmc worker".into(),
+                &Error::Worker {
+                    worker: "dmc worker".into(),
                     reason: e.to_string(),
                 },
             )?;

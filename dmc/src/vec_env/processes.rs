@@ -77,8 +77,8 @@ impl Processes {
             options,
         };
         let mut hello_bytes = Vec::new();
-        hello.encode(&mut hello_bytes).map_err(|e| Error::Reset {
-            task: task.clone(),
+        hello.encode(&mut hello_bytes).map_err(|e| Error::Worker {
+            worker: task.clone(),
             reason: format!("cannot describe the env to its workers: {e}"),
         })?;
         set_rasterizer_threads(&mut command, n);
@@ -93,8 +93,8 @@ impl Processes {
             obs_len: 0,
         };
         for index in 0..n {
-            let worker = start(&task, index, &mut command).map_err(|e| Error::Reset {
-                task: format!("{task} worker {index}"),
+            let worker = start(&task, index, &mut command).map_err(|e| Error::Worker {
+                worker: format!("{task} worker {index}"),
                 reason: format!(
                     "cannot start the worker process {command:?}: {e}; pass a command that runs \
                      a program calling dmc::worker::serve, such as `dmc worker`"
@@ -119,8 +119,8 @@ impl Processes {
             match sizes {
                 None => sizes = Some(got),
                 Some(first) if first != got => {
-                    return Err(Error::Reset {
-                        task: this.workers[i].who.clone(),
+                    return Err(Error::Worker {
+                        worker: this.workers[i].who.clone(),
                         reason: format!(
                             "its env has (observation, action) lengths {got:?}, worker 0's \
                              {first:?}: all workers must run the same build"
@@ -284,11 +284,11 @@ impl Processes {
 
     fn error(&self, i: usize) -> Error {
         let w = &self.workers[i];
-        let (task, reason) = w
+        let (worker, reason) = w
             .failed
             .clone()
             .unwrap_or_else(|| (w.who.clone(), "failed".into()));
-        Error::Reset { task, reason }
+        Error::Worker { worker, reason }
     }
 }
 

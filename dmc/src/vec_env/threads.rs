@@ -58,12 +58,12 @@ impl Threads {
             let thread = std::thread::Builder::new()
                 .name(format!("dmc-env-{i}"))
                 .spawn(move || worker_loop(def, &dir, opts, cmd_rx, rep_tx, ready_tx))
-                .map_err(|e| Error::Reset {
-                    task: def.name(),
+                .map_err(|e| Error::Worker {
+                    worker: format!("{} worker thread {i}", def.name()),
                     reason: format!("cannot start worker thread: {e}"),
                 })?;
-            sizes = ready_rx.recv().map_err(|_| Error::Reset {
-                task: def.name(),
+            sizes = ready_rx.recv().map_err(|_| Error::Worker {
+                worker: format!("{} worker thread {i}", def.name()),
                 reason: "worker thread died while starting".into(),
             })??;
             workers.push(Worker {
@@ -138,8 +138,8 @@ impl Threads {
 }
 
 fn dead() -> Error {
-    Error::Reset {
-        task: "vectorised env".into(),
+    Error::Worker {
+        worker: "vectorised env".into(),
         reason: "a worker thread stopped".into(),
     }
 }

@@ -250,7 +250,7 @@ pub(crate) fn put_error_reply(buf: &mut Vec<u8>, e: &Error) -> io::Result<()> {
 }
 
 /// Reads the body of an error reply (after the status byte). Kinds without a variant of
-/// their own come back as [`Error::Reset`] with `task` = `who` and the worker's message.
+/// their own come back as [`Error::Worker`] naming `who`, with the worker's message.
 pub(crate) fn read_error(r: &mut impl Read, who: &str) -> io::Result<Error> {
     Ok(match read_u8(r)? {
         ERR_BAD_ACTION => Error::BadAction {
@@ -273,8 +273,8 @@ pub(crate) fn read_error(r: &mut impl Read, who: &str) -> io::Result<Error> {
             what: read_string(r)?,
             path: read_string(r)?,
         },
-        ERR_OTHER => Error::Reset {
-            task: who.to_string(),
+        ERR_OTHER => Error::Worker {
+            worker: who.to_string(),
             reason: read_string(r)?,
         },
         k => return Err(invalid(format!("unknown error kind {k}"))),
