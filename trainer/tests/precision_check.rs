@@ -1,4 +1,4 @@
-//! `trainer precision-check` end to end on a tiny replay: a variant compared with itself is
+//! `trainer precision-check` end to end on a tiny replay (CSV and PNG written): a variant compared with itself is
 //! bit-identical update for update (so the comparison measures the precision and nothing else),
 //! while bf16 against f32 differs a little and other batches differ more.
 
@@ -44,7 +44,10 @@ fn check(reference: &str, candidate: &str, name: &str) -> (Vec<String>, Vec<Vec<
         String::from_utf8_lossy(&out.stderr)
     );
     let table = read_csv(&csv);
+    let png = std::fs::read(csv.with_extension("png")).expect("the plot beside the CSV");
+    assert_eq!(&png[1..4], b"PNG");
     let _ = std::fs::remove_file(&csv);
+    let _ = std::fs::remove_file(csv.with_extension("png"));
     assert_eq!(
         column(&table.0, &table.1, "update"),
         vec![2.0, 4.0],

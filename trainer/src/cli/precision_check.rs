@@ -26,6 +26,7 @@ use trainer::config::{Config, UserLayers};
 use trainer::device;
 use trainer::env::make_env;
 use trainer::fsio::write_bytes_atomically;
+use trainer::plot::{write_panels, Panel};
 use trainer::replay::{Episode, Replay};
 use trainer::rng::Rng;
 
@@ -184,6 +185,43 @@ fn collect(config: &Config, episodes: usize, seed: u64) -> Result<(Replay, ObsSh
     Ok((replay, env.obs_shape(), action_dim))
 }
 
+/// What each comparison measures, as (panel title, index of the candidate's value; the other
+/// batches' value follows it).
+const MEASURES: [(&str, usize); 4] = [
+    ("weight distance / distance moved", 0),
+    ("held-out mean |action difference|", 2),
+    ("held-out |value of the action difference|", 4),
+    ("held-out mean |Q difference|", 6),
+];
+
+/// One comparison: the update and the eight distances (candidate, other batches) × 4.
+type Comparison = (usize, [f64; 8]);
+
+/// The comparisons so far as a PNG beside the CSV (same name, `.png`).
+fn write_plot(args: &PrecisionArgs, task: &str, summary: &[Comparison]) -> Result<()> {
+    let candidate = format!("{}, same batches", args.candidate);
+    let other = format!("{}, other batches", args.reference);
+    let panels: Vec<Panel> = MEASURES
+        .iter()
+        .map(|&(title, k)| {
+            let points = |j: usize| summary.iter().map(|(i, r)| (*i as f64, r[j])).collect();
+            Panel {
+                title,
+                series: vec![
+                    (candidate.as_str(), points(k)),
+                    (other.as_str(), points(k + 1)),
+                ],
+            }
+        })
+        .collect();
+    let title = format!(
+        "{task}: distance from the {} learner (lower = closer)",
+        args.reference
+    );
+    write_panels(&args.csv.with_extension("png"), &title, "update", &panels)?;
+    Ok(())
+}
+
 /// Runs the check and prints the table.
 pub fn run(args: PrecisionArgs) -> Result<()> {
     ensure!(
@@ -263,7 +301,7 @@ pub fn run(args: PrecisionArgs) -> Result<()> {
         ProgressStyle::with_template("{pos}/{len} updates {bar:30} {elapsed} ETA {eta}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let mut summary = Vec::new();
+    let mut summary: Vec<Comparison> = Vec::new();
     for i in 1..=args.updates {
         let step = config.seed_steps() + 2 * i as u64;
         let std = schedule.value(step);
@@ -317,9 +355,13 @@ pub fn run(args: PrecisionArgs) -> Result<()> {
                  {reseed_gap:.4} | {cand_q:.4} / {reseed_q:.4} |"
             )
         });
-        summary.push([
-            cand_w, reseed_w, cand_a, reseed_a, cand_gap, reseed_gap, cand_q, reseed_q,
-        ]);
+        summary.push((
+            i,
+            [
+                cand_w, reseed_w, cand_a, reseed_a, cand_gap, reseed_gap, cand_q, reseed_q,
+            ],
+        ));
+        write_plot(&args, &config.task, &summary)?;
     }
     bar.finish_and_clear();
     let median = |ms: &mut Vec<f64>| {
@@ -333,16 +375,10 @@ pub fn run(args: PrecisionArgs) -> Result<()> {
     );
     // Single comparisons are noisy (an early actor flips between ±1 under any perturbation),
     // so the verdict is over all comparisons: means, and how often the candidate was closer.
-    let measures = [
-        ("weights", 0usize),
-        ("held-out actions", 2),
-        ("value gap of the actions", 4),
-        ("held-out Q", 6),
-    ];
     let mut closer_everywhere = true;
-    for (what, k) in measures {
-        let cand: Vec<f64> = summary.iter().map(|r| r[k]).collect();
-        let other: Vec<f64> = summary.iter().map(|r| r[k + 1]).collect();
+    for (what, k) in MEASURES {
+        let cand: Vec<f64> = summary.iter().map(|(_, r)| r[k]).collect();
+        let other: Vec<f64> = summary.iter().map(|(_, r)| r[k + 1]).collect();
         let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
         let closer = cand.iter().zip(&other).filter(|(c, o)| c < o).count();
         closer_everywhere &= mean(&cand) < mean(&other);
@@ -361,6 +397,10 @@ pub fn run(args: PrecisionArgs) -> Result<()> {
              batches does (within SGD noise, but not below it)"
         );
     }
-    println!("wrote {}", args.csv.display());
+    println!(
+        "wrote {} and {}",
+        args.csv.display(),
+        args.csv.with_extension("png").display()
+    );
     Ok(())
 }

@@ -1,11 +1,15 @@
-//! The learning curve PNG: evaluation return (mean action) and training episode returns against
-//! frames, drawn with plotters into a buffer and written atomically with the png crate.
+//! PNG plots, drawn with plotters into a buffer and written atomically with the png crate: the
+//! learning curve (evaluation return with the mean action and training episode returns against
+//! frames) and, in `panels`, small side-by-side line charts (the precision check).
 
 use std::path::Path;
 
 use plotters::prelude::*;
 
 use crate::fsio::{write_atomically, WriteError};
+
+mod panels;
+pub use panels::{write_panels, Panel};
 
 /// Curve data.
 #[derive(Debug, Default)]
@@ -109,13 +113,18 @@ fn draw(curve: &Curve<'_>, buf: &mut [u8]) -> Result<(), String> {
 pub fn write_curve(path: &Path, curve: &Curve<'_>) -> Result<(), PlotError> {
     let mut buf = vec![0u8; (W * H * 3) as usize];
     draw(curve, &mut buf).map_err(PlotError::Draw)?;
+    write_png(path, &buf, W, H)
+}
+
+/// Writes an RGB buffer of `width × height` to `path` as PNG, atomically.
+fn write_png(path: &Path, buf: &[u8], width: u32, height: u32) -> Result<(), PlotError> {
     write_atomically(path, |w| {
-        let mut enc = png::Encoder::new(w, W, H);
+        let mut enc = png::Encoder::new(w, width, height);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
         let mut writer = enc.write_header().map_err(std::io::Error::other)?;
         writer
-            .write_image_data(&buf)
+            .write_image_data(buf)
             .map_err(std::io::Error::other)?;
         writer.finish().map_err(std::io::Error::other)
     })?;
