@@ -52,6 +52,7 @@ fn draw(
         let mut chart = ChartBuilder::on(area)
             .caption(panel.title, ("sans-serif", 16))
             .margin(8)
+            .margin_right(24) // room for the last x tick label
             .x_label_area_size(32)
             .y_label_area_size(52)
             .build_cartesian_2d(0f64..x_max, 0f64..y_max * 1.1)
