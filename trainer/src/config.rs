@@ -158,6 +158,10 @@ pub struct Config {
     pub save_replay: bool,
     pub actors: usize,
     pub actor_sync_every: u64,
+    /// Pixel actors step and render in child processes (`--actors N`, N > 1). Absent in
+    /// runs written before it existed: threads.
+    #[serde(default)]
+    pub actor_processes: bool,
     pub device: DeviceChoice,
     pub threads: usize,
     pub precision: Precision,

@@ -33,6 +33,9 @@ enum Command {
     /// Check that a faster precision (default: bf16 channels-last encoder) learns as f32 does:
     /// same batches side by side, against the spread that other batches cause.
     PrecisionCheck(cli::precision_check::PrecisionArgs),
+    /// Serve one pixel env over stdin/stdout for an actor process (internal).
+    #[command(name = trainer::env::ENV_WORKER_SUBCOMMAND, hide = true)]
+    EnvWorker,
 }
 
 /// libgomp (libtorch's OpenMP) spins its idle threads by default; on a machine shared with
@@ -68,6 +71,10 @@ fn main() -> Result<()> {
         Command::BenchUpdate(args) => cli::bench_update::run(args)?,
         Command::Export(args) => cli::export_cmd::run(args)?,
         Command::PrecisionCheck(args) => cli::precision_check::run(args)?,
+        // stdout carries the protocol: nothing else may print to it.
+        Command::EnvWorker => {
+            dmc::worker::serve(std::io::stdin().lock(), std::io::stdout().lock())?
+        }
     }
     Ok(())
 }

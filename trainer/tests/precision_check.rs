@@ -1,35 +1,20 @@
-//! `trainer precision-check` end to end on a tiny replay (CSV and PNG written): a variant compared with itself is
-//! bit-identical update for update (so the comparison measures the precision and nothing else),
-//! while bf16 against f32 differs a little and other batches differ more.
+//! `trainer precision-check` end to end on a tiny replay, CSV and PNG written: a variant compared
+//! with itself is bit-identical update for update (so the comparison measures the precision and
+//! nothing else), and bf16 against f32 is not (the variant really is applied).
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
 
-/// The CSV's rows as (header, values).
-fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let header = lines
-        .next()
-        .unwrap()
-        .split(',')
-        .map(str::to_string)
-        .collect();
-    let rows = lines
-        .map(|l| l.split(',').map(|c| c.parse::<f64>().unwrap()).collect())
-        .collect();
-    (header, rows)
-}
+use std::path::PathBuf;
 
-fn column(header: &[String], rows: &[Vec<f64>], name: &str) -> Vec<f64> {
-    let i = header.iter().position(|h| h == name).unwrap();
-    rows.iter().map(|r| r[i]).collect()
-}
+use common::{column, read_csv, trainer};
 
-fn check(reference: &str, candidate: &str, name: &str) -> (Vec<String>, Vec<Vec<f64>>) {
+/// Header and rows of the check's CSV.
+type Table = (Vec<String>, Vec<Vec<String>>);
+
+fn check(reference: &str, candidate: &str, name: &str) -> Table {
     let csv: PathBuf =
         std::env::temp_dir().join(format!("d3rq-precision-{}-{name}.csv", std::process::id()));
-    let out = Command::new(env!("CARGO_BIN_EXE_trainer"))
+    let out = trainer()
         .args(["precision-check", "--episodes", "1", "--updates", "4"])
         .args(["--every", "2", "--batch", "16", "--threads", "1"])
         .args(["--reference", reference, "--candidate", candidate])

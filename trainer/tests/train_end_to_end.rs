@@ -1,6 +1,6 @@
 //! End-to-end training runs of the `trainer` binary (issue item 9, CI part): a short pixel run
 //! that exercises every part, a state run that must beat a random policy on cartpole_balance,
-//! and a two-actor run that keeps DrQ-v2's update ratio.
+//! a two-actor run that keeps DrQ-v2's update ratio, and two pixel actors in child processes.
 
 mod common;
 
@@ -229,5 +229,55 @@ fn two_actors_keep_the_update_ratio() {
     assert!(rows.len() >= 4, "episodes from both actors: {}", rows.len());
     let frames = column(&h, &rows, "frame");
     assert!(frames.windows(2).all(|w| w[0] <= w[1]));
+    std::fs::remove_dir_all(&runs).unwrap();
+}
+
+#[test]
+fn two_pixel_actors_in_processes_train() {
+    let runs = scratch("actor-processes");
+    let out = run_ok(trainer().args(args(
+        &runs,
+        &[
+            "--task",
+            "cartpole_swingup",
+            "--obs",
+            "pixels",
+            "--frames",
+            "2400",
+            "--actors",
+            "2",
+            "--set",
+            "actor_processes=true",
+            "--set",
+            "seed_frames=800",
+            "--set",
+            "eval_every_frames=2400",
+            "--set",
+            "eval_episodes=1",
+            "--set",
+            "batch_size=8",
+            "--set",
+            "hidden_dim=32",
+            "--set",
+            "feature_dim=16",
+            "--set",
+            "save_gif=false",
+            "--set",
+            "replay_capacity=5000",
+        ],
+    )));
+    let dir = run_dir_of(&out);
+    let c = checkpoint::load(&dir.join("checkpoint.d3rq"))
+        .unwrap()
+        .state;
+    assert_eq!(c.counters.global_step, 1200);
+    assert!(
+        c.counters.updates > 0,
+        "the learner trained on their frames"
+    );
+    let (h, rows) = read_csv(&dir.join("train.csv"));
+    assert!(rows.len() >= 2, "episodes from both actors: {}", rows.len());
+    let returns = column(&h, &rows, "episode_return");
+    assert!(returns.iter().all(|r| r.is_finite() && *r >= 0.0));
     std::fs::remove_dir_all(&runs).unwrap();
 }

@@ -16,7 +16,7 @@ use tch::Device;
 
 use crate::agent::{AgentSpec, HostWeights, Policy};
 use crate::config::Config;
-use crate::env::make_env;
+use crate::env::{make_actor_env, make_env};
 use crate::replay::{Episode, Replay};
 use crate::rng::Rng;
 use crate::schedule::Schedule;
@@ -74,7 +74,7 @@ fn actor_loop(
 ) -> Result<(), TrainError> {
     // One intra-op thread per actor: the learner's pool keeps the rest.
     tch::set_num_threads(1);
-    let mut env = make_env(&setup.config, false)?;
+    let mut env = make_actor_env(&setup.config)?;
     let mut policy = Policy::new(setup.spec, Device::Cpu);
     let mut version = u64::MAX;
     let mut rng = setup.rng;

@@ -4,6 +4,9 @@
 
 use std::path::PathBuf;
 
+mod process;
+pub use process::{ProcessPixelAgentEnv, ENV_WORKER_SUBCOMMAND};
+
 use mujoco::{Camera, RenderOptions, Renderer};
 
 use crate::agent::{HostObs, ObsShape};
@@ -200,6 +203,25 @@ pub fn xml_dir() -> PathBuf {
     dmc::env::default_xml_dir()
 }
 
+/// dmc's pixel options for `config` (frame stack, action repeat; dm_control's look).
+fn pixel_options(config: &Config) -> dmc::PixelOptions {
+    dmc::PixelOptions {
+        frame_stack: config.frame_stack,
+        action_repeat: config.action_repeat,
+        ..Default::default()
+    }
+}
+
+/// The environment of a distributed actor: pixel envs in a child process when
+/// `config.actor_processes` is set (each with its own renderer), else as [`make_env`] builds them.
+pub fn make_actor_env(config: &Config) -> Result<Box<dyn AgentEnv>, EnvError> {
+    if config.actor_processes && config.obs == ObsMode::Pixels {
+        Ok(Box::new(ProcessPixelAgentEnv::spawn(config)?))
+    } else {
+        make_env(config, false)
+    }
+}
+
 /// Builds the environment `config` asks for. `pictures` adds a renderer to state envs (for
 /// evaluation GIFs). Pixel envs own a GL context: build them on the thread that steps them.
 pub fn make_env(config: &Config, pictures: bool) -> Result<Box<dyn AgentEnv>, EnvError> {
@@ -207,15 +229,7 @@ pub fn make_env(config: &Config, pictures: bool) -> Result<Box<dyn AgentEnv>, En
     let dir = xml_dir();
     Ok(match config.obs {
         ObsMode::Pixels => Box::new(PixelAgentEnv {
-            env: dmc::PixelEnv::new(
-                def,
-                &dir,
-                dmc::PixelOptions {
-                    frame_stack: config.frame_stack,
-                    action_repeat: config.action_repeat,
-                    ..Default::default()
-                },
-            )?,
+            env: dmc::PixelEnv::new(def, &dir, pixel_options(config))?,
         }),
         ObsMode::State => {
             let env = dmc::StateEnv::new(def, &dir, config.action_repeat)?;

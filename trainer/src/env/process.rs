@@ -1,0 +1,125 @@
+//! A pixel environment stepped and rendered in a child process (dmc's `VecPixelEnv` process
+//! backend with one env), for `--actors N` with `actor_processes = true`.
+//!
+//! Why: Mesa's llvmpipe rasterises all GL contexts of one process one at a time (see the
+//! top-level README, "More workers"), so actor *threads* share one renderer. Each child has its
+//! own; the actor thread keeps the policy and sends only actions and receives observations.
+
+use std::process::Command;
+
+use crate::agent::{HostObs, ObsShape};
+use crate::config::Config;
+use crate::replay::{ObsLayout, ObsRef};
+
+use super::{pixel_options, xml_dir, AgentEnv, EnvError, EnvStep, Picture};
+
+/// The hidden `trainer` subcommand that serves one env over stdin/stdout.
+pub const ENV_WORKER_SUBCOMMAND: &str = "env-worker";
+
+/// One pixel env in a child process.
+pub struct ProcessPixelAgentEnv {
+    env: dmc::VecPixelEnv,
+    /// The stacked observation `u8[3·stack, size, size]`, oldest frame first.
+    obs: Vec<u8>,
+    stack: usize,
+    size: usize,
+    /// The newest frame as RGB rows (for pictures), converted on demand.
+    rgb: Vec<u8>,
+}
+
+impl ProcessPixelAgentEnv {
+    /// Starts the child: this executable's `env-worker` subcommand.
+    pub fn spawn(config: &Config) -> Result<Self, EnvError> {
+        let exe = std::env::current_exe().map_err(|e| dmc::Error::Worker {
+            worker: format!("{} actor env", config.task),
+            reason: format!("cannot find this executable to start the env process: {e}"),
+        })?;
+        let mut command = Command::new(exe);
+        command.arg(ENV_WORKER_SUBCOMMAND);
+        Self::spawn_with(config, command)
+    }
+
+    /// Starts the child with `command`: a program serving `dmc::worker::serve` on its stdin
+    /// and stdout, such as `trainer env-worker` or `dmc worker`.
+    pub fn spawn_with(config: &Config, command: Command) -> Result<Self, EnvError> {
+        let def = dmc::suite::get(&config.task)?;
+        let options = pixel_options(config);
+        let size = options.size as usize;
+        let env = dmc::VecPixelEnv::spawn_processes(def, &xml_dir(), options, 1, command)?;
+        Ok(Self {
+            obs: vec![0; env.observation_len()],
+            env,
+            stack: config.frame_stack,
+            size,
+            rgb: vec![0; size * size * 3],
+        })
+    }
+
+    fn frame_len(&self) -> usize {
+        3 * self.size * self.size
+    }
+}
+
+impl AgentEnv for ProcessPixelAgentEnv {
+    fn reset(&mut self, seed: Option<u32>) -> Result<(), EnvError> {
+        let obs = self.env.reset(&[seed])?;
+        self.obs.copy_from_slice(obs);
+        Ok(())
+    }
+
+    fn step(&mut self, action: &[f32]) -> Result<EnvStep, EnvError> {
+        let (obs, results) = self.env.step(action)?;
+        self.obs.copy_from_slice(obs);
+        let r = results[0];
+        Ok(EnvStep {
+            reward: r.reward as f32,
+            discount: r.discount as f32,
+            last: r.last,
+        })
+    }
+
+    fn observation(&self) -> HostObs<'_> {
+        HostObs::Pixels(&self.obs)
+    }
+
+    fn replay_obs(&self) -> ObsRef<'_> {
+        // The newest frame is the last one of the stack, channels first as the replay keeps it.
+        ObsRef::Frame(&self.obs[self.obs.len() - self.frame_len()..])
+    }
+
+    fn picture(&mut self) -> Result<Option<Picture<'_>>, EnvError> {
+        // Channels first → RGB rows.
+        let plane = self.size * self.size;
+        let newest = &self.obs[self.obs.len() - self.frame_len()..];
+        for (p, px) in self.rgb.chunks_exact_mut(3).enumerate() {
+            for (c, v) in px.iter_mut().enumerate() {
+                *v = newest[c * plane + p];
+            }
+        }
+        Ok(Some(Picture {
+            rgb: &self.rgb,
+            width: self.size as u32,
+            height: self.size as u32,
+        }))
+    }
+
+    fn action_dim(&self) -> usize {
+        self.env.action_len()
+    }
+
+    fn obs_shape(&self) -> ObsShape {
+        ObsShape::Pixels {
+            channels: (3 * self.stack) as i64,
+            height: self.size as i64,
+            width: self.size as i64,
+        }
+    }
+
+    fn replay_layout(&self) -> ObsLayout {
+        ObsLayout::Pixels {
+            stack: self.stack,
+            height: self.size,
+            width: self.size,
+        }
+    }
+}
