@@ -8,10 +8,10 @@
 //! - a second reference, **reseeded**, sees *other* batches drawn from the same replay.
 //!
 //! The reseeded learner measures how far ordinary SGD noise moves training; the candidate's
-//! distance from the reference measures what the precision changes. If the candidate stays much
-//! closer to the reference than the reseeded learner does — in weights, in actions and in Q on
-//! held-out observations — the precision changes learning less than the choice of batches does.
-//! Prints a table and writes it as CSV.
+//! distance from the reference measures what the precision changes. If the candidate stays
+//! closer to the reference than the reseeded learner does — in weights, and in actions, their
+//! value and Q on held-out observations — the precision changes learning less than the choice
+//! of batches does. Prints a table and a verdict, and writes the comparisons as CSV and PNG.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -42,7 +42,7 @@ pub struct PrecisionArgs {
     #[arg(long, default_value_t = 8)]
     episodes: usize,
     /// Updates of each learner.
-    #[arg(long, default_value_t = 300)]
+    #[arg(long, default_value_t = 400)]
     updates: usize,
     /// Compare the learners every this many updates.
     #[arg(long, default_value_t = 25)]
@@ -172,7 +172,12 @@ fn collect(config: &Config, episodes: usize, seed: u64) -> Result<(Replay, ObsSh
             for a in action.iter_mut() {
                 *a = rng.uniform() as f32 * 2.0 - 1.0;
             }
-            let step = env.step(&action)?;
+            let step = match env.step(&action) {
+                Ok(step) => step,
+                // As in training: a physics error ends the episode where it stands.
+                Err(e) if e.is_physics() => break,
+                Err(e) => return Err(e.into()),
+            };
             episode.push(&action, step.reward, step.discount, env.replay_obs())?;
             if step.last {
                 break;
@@ -302,6 +307,7 @@ pub fn run(args: PrecisionArgs) -> Result<()> {
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let mut summary: Vec<Comparison> = Vec::new();
+    let mut plot_failed = false;
     for i in 1..=args.updates {
         let step = config.seed_steps() + 2 * i as u64;
         let std = schedule.value(step);
@@ -361,7 +367,13 @@ pub fn run(args: PrecisionArgs) -> Result<()> {
                 cand_w, reseed_w, cand_a, reseed_a, cand_gap, reseed_gap, cand_q, reseed_q,
             ],
         ));
-        write_plot(&args, &config.task, &summary)?;
+        // A plot that cannot be drawn (no usable font, say) is not worth the check's result.
+        if let Err(e) = write_plot(&args, &config.task, &summary) {
+            if !plot_failed {
+                bar.suspend(|| eprintln!("warning: no plot: {e:#}"));
+                plot_failed = true;
+            }
+        }
     }
     bar.finish_and_clear();
     let median = |ms: &mut Vec<f64>| {
@@ -397,10 +409,9 @@ pub fn run(args: PrecisionArgs) -> Result<()> {
              batches does (within SGD noise, but not below it)"
         );
     }
-    println!(
-        "wrote {} and {}",
-        args.csv.display(),
-        args.csv.with_extension("png").display()
-    );
+    println!("wrote {}", args.csv.display());
+    if !plot_failed {
+        println!("wrote {}", args.csv.with_extension("png").display());
+    }
     Ok(())
 }
