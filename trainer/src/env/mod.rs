@@ -1,6 +1,7 @@
 //! The environments the training loop drives, behind one small trait so the loop does not care
 //! whether it sees pixels or states: dmc's `PixelEnv` (stacked 84×84 frames, the newest frame
-//! stored in the replay) and `StateEnv` (flat f32 vector, optionally rendered for GIFs).
+//! stored in the replay) and `StateEnv` (flat f32 vector, optionally rendered for GIFs); for
+//! distributed actors, the same pixel env in a child process (`process.rs`).
 
 use std::path::PathBuf;
 
