@@ -24,42 +24,45 @@ fn args(runs: &std::path::Path, extra: &[&str]) -> Vec<String> {
     v
 }
 
+/// A pixel agent small enough for CI: tiny batch and networks, a small replay.
+const TINY_PIXEL_AGENT: &[&str] = &[
+    "--set",
+    "batch_size=8",
+    "--set",
+    "hidden_dim=32",
+    "--set",
+    "feature_dim=16",
+    "--set",
+    "replay_capacity=5000",
+];
+
 #[test]
 fn short_pixel_run_writes_every_artifact() {
     let runs = scratch("pixels");
-    let out = run_ok(trainer().args(args(
-        &runs,
-        &[
-            "--task",
-            "cartpole_swingup",
-            "--obs",
-            "pixels",
-            "--frames",
-            "2400",
-            "--seed",
-            "3",
-            "--set",
-            "seed_frames=800",
-            "--set",
-            "eval_every_frames=1200",
-            "--set",
-            "eval_episodes=1",
-            "--set",
-            "batch_size=8",
-            "--set",
-            "hidden_dim=32",
-            "--set",
-            "feature_dim=16",
-            "--set",
-            "checkpoint_every_frames=1000",
-            "--set",
-            "replay_capacity=5000",
-            "--set",
-            "precision=bf16",
-            "--set",
-            "channels_last=true",
-        ],
-    )));
+    let mut extra = vec![
+        "--task",
+        "cartpole_swingup",
+        "--obs",
+        "pixels",
+        "--frames",
+        "2400",
+        "--seed",
+        "3",
+        "--set",
+        "seed_frames=800",
+        "--set",
+        "eval_every_frames=1200",
+        "--set",
+        "eval_episodes=1",
+        "--set",
+        "checkpoint_every_frames=1000",
+        "--set",
+        "precision=bf16",
+        "--set",
+        "channels_last=true",
+    ];
+    extra.extend_from_slice(TINY_PIXEL_AGENT);
+    let out = run_ok(trainer().args(args(&runs, &extra)));
     let dir = run_dir_of(&out);
     assert!(
         dir.starts_with(runs.join("cartpole_swingup")),
@@ -235,37 +238,28 @@ fn two_actors_keep_the_update_ratio() {
 #[test]
 fn two_pixel_actors_in_processes_train() {
     let runs = scratch("actor-processes");
-    let out = run_ok(trainer().args(args(
-        &runs,
-        &[
-            "--task",
-            "cartpole_swingup",
-            "--obs",
-            "pixels",
-            "--frames",
-            "2400",
-            "--actors",
-            "2",
-            "--set",
-            "actor_processes=true",
-            "--set",
-            "seed_frames=800",
-            "--set",
-            "eval_every_frames=2400",
-            "--set",
-            "eval_episodes=1",
-            "--set",
-            "batch_size=8",
-            "--set",
-            "hidden_dim=32",
-            "--set",
-            "feature_dim=16",
-            "--set",
-            "save_gif=false",
-            "--set",
-            "replay_capacity=5000",
-        ],
-    )));
+    let mut extra = vec![
+        "--task",
+        "cartpole_swingup",
+        "--obs",
+        "pixels",
+        "--frames",
+        "2400",
+        "--actors",
+        "2",
+        "--set",
+        "actor_processes=true",
+        "--set",
+        "seed_frames=800",
+        "--set",
+        "eval_every_frames=2400",
+        "--set",
+        "eval_episodes=1",
+        "--set",
+        "save_gif=false",
+    ];
+    extra.extend_from_slice(TINY_PIXEL_AGENT);
+    let out = run_ok(trainer().args(args(&runs, &extra)));
     let dir = run_dir_of(&out);
     let c = checkpoint::load(&dir.join("checkpoint.d3rq"))
         .unwrap()
