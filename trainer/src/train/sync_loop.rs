@@ -1,6 +1,6 @@
 //! `--actors 1`: DrQ-v2's synchronous loop. Per agent step: evaluate when due, act (uniform
 //! during the seed steps, μ + σε after), update when due, step the environment; at an episode's
-//! end, commit it to the replay, log it, checkpoint when due, reset.
+//! end, commit it to the replay, log it, evaluate and checkpoint when due, reset.
 
 use std::time::Instant;
 
@@ -77,6 +77,13 @@ pub fn run(s: &mut Session, mut env: Box<dyn AgentEnv>) -> Result<(), TrainError
             let fps = (ep_len * s.config.action_repeat as u64) as f64 / seconds.max(1e-9);
             s.log_episode(ep_return, ep_len, fps)?;
             s.actor_rngs[0] = rng.clone();
+            // An evaluation due at this frame runs before the checkpoint, so a checkpoint holds
+            // the return of the very weights it stores (`trainer export` writes it as metadata).
+            if s.eval_due() {
+                s.evaluate(eval_env.as_mut(), eval_seed.take())?;
+                // Between episodes: no episode's frames/s includes it (the next one starts below).
+                s.take_eval_seconds();
+            }
             s.checkpoint_if_due()?;
             env.reset(None)?;
             episode.start(env.replay_obs())?;
