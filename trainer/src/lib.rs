@@ -6,7 +6,8 @@
 //! (support, C51 projection, losses), [`agent`] (update step), [`optim`] (Adam with visible
 //! state), [`augment`] (random shift), [`replay`] (frame store, sampling, prefetch thread),
 //! [`schedule`] (σ schedules), [`rng`] (serialisable RNG), [`device`] (CPU/CUDA, threads),
-//! [`export`] (ONNX export of the policy).
+//! [`export`] (ONNX export of the policy), [`compare`] (curves of several runs and a published
+//! reference).
 
 #![warn(missing_docs)]
 // `u64::is_multiple_of` is newer than the workspace's rust-version (1.85).
@@ -15,6 +16,7 @@
 pub mod agent;
 pub mod augment;
 pub mod checkpoint;
+pub mod compare;
 pub mod config;
 pub mod container;
 pub mod csv_log;

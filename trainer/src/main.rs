@@ -28,6 +28,9 @@ enum Command {
     /// Time one full update (batch 256, pixels by default) per compute variant, optionally
     /// against PyTorch in the same run.
     BenchUpdate(cli::bench_update::BenchArgs),
+    /// Overlay the evaluation curves of runs (mean ± std over each group's seeds) beside a
+    /// published reference; a table of returns at chosen frames, a PNG and optionally a CSV.
+    Compare(cli::compare_cmd::CompareArgs),
     /// Export a run's policy (encoder + actor mean) to ONNX for the runtime.
     Export(cli::export_cmd::ExportArgs),
     /// Check that a faster precision (default: bf16 channels-last encoder) learns as f32 does:
@@ -70,6 +73,7 @@ fn main() -> Result<()> {
         }
         Command::BenchUpdate(args) => cli::bench_update::run(args)?,
         Command::Export(args) => cli::export_cmd::run(args)?,
+        Command::Compare(args) => cli::compare_cmd::run(args)?,
         Command::PrecisionCheck(args) => cli::precision_check::run(args)?,
         // stdout carries the protocol: nothing else may print to it.
         Command::EnvWorker => {

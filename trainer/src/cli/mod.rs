@@ -1,6 +1,7 @@
 //! Subcommands of the `trainer` binary.
 
 pub mod bench_update;
+pub mod compare_cmd;
 pub mod config_args;
 pub mod export_cmd;
 pub mod precision_check;

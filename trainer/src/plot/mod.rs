@@ -1,6 +1,7 @@
 //! PNG plots, drawn with plotters into a buffer and written atomically with the png crate: the
 //! learning curve (evaluation return with the mean action and training episode returns against
-//! frames) and, in `panels`, small side-by-side line charts (the precision check).
+//! frames); in `panels`, small side-by-side line charts (the precision check); in `bands`,
+//! several groups' mean ± std curves on one chart (`trainer compare`).
 
 use std::path::Path;
 
@@ -8,7 +9,9 @@ use plotters::prelude::*;
 
 use crate::fsio::{write_atomically, WriteError};
 
+mod bands;
 mod panels;
+pub use bands::{write_bands, Band};
 pub use panels::{write_panels, Panel};
 
 /// Curve data.

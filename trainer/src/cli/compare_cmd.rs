@@ -1,0 +1,92 @@
+//! `trainer compare RUN_DIR...`: overlay the evaluation curves of runs (mean ± std over the
+//! seeds of each group: same task, critic and observation kind) beside a published reference,
+//! print a table of returns at chosen frames, and write the plot (PNG) and the table (CSV).
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+
+use trainer::compare::{group, load_reference, load_run, table, Group};
+use trainer::fsio::write_bytes_atomically;
+use trainer::plot::{write_bands, Band};
+
+/// Options of `trainer compare`.
+#[derive(Debug, Args)]
+pub struct CompareArgs {
+    /// Run directories (runs/<task>/<stamp>_s<seed>); runs of one task, critic and observation
+    /// kind form one group, drawn as mean ± std over their seeds.
+    #[arg(required = true, value_name = "RUN_DIR")]
+    runs: Vec<PathBuf>,
+    /// The plot (PNG).
+    #[arg(long, default_value = "compare.png")]
+    out: PathBuf,
+    /// Frames for the table, comma-separated (default: every 20k up to the longest run).
+    #[arg(long, value_delimiter = ',', value_name = "FRAMES")]
+    at: Vec<u64>,
+    /// A published curve CSV in DrQ-v2's format (columns agent, task, seed, frame,
+    /// episode_reward), e.g. ../shared/peers/drqv2/curves/dmc_cartpole_balance.csv; only rows
+    /// of the runs' tasks are used. May be given more than once.
+    #[arg(long, value_name = "CSV")]
+    reference: Vec<PathBuf>,
+    /// Draw up to this frame (default: the longest run's last evaluation; references are cut
+    /// there).
+    #[arg(long)]
+    max_frame: Option<u64>,
+    /// Also write the table as CSV (curve, seeds, frame, mean, std, n, interpolated).
+    #[arg(long, value_name = "FILE")]
+    csv: Option<PathBuf>,
+    /// Plot title (default: the tasks).
+    #[arg(long)]
+    title: Option<String>,
+}
+
+/// Runs the comparison.
+pub fn run(args: CompareArgs) -> Result<()> {
+    let mut curves = Vec::with_capacity(args.runs.len());
+    for dir in &args.runs {
+        curves.push(load_run(dir)?);
+    }
+    let mut tasks: Vec<String> = curves.iter().map(|c| c.task.clone()).collect();
+    tasks.sort();
+    tasks.dedup();
+    let mut groups = group(curves, false);
+    let runs_last = groups.iter().map(Group::last_frame).max().unwrap_or(0);
+    for path in &args.reference {
+        groups.extend(group(load_reference(path, &tasks)?, true));
+    }
+    let max_frame = args.max_frame.unwrap_or(runs_last);
+    if max_frame == 0 {
+        bail!("the runs have evaluated only at frame 0: nothing to draw yet (or pass --max-frame)");
+    }
+    let frames = if args.at.is_empty() {
+        (1..=max_frame / 20_000).map(|k| k * 20_000).collect()
+    } else {
+        args.at.clone()
+    };
+
+    let bands: Vec<Band<'_>> = groups
+        .iter()
+        .map(|g| Band {
+            name: &g.name,
+            points: g
+                .curve(max_frame)
+                .into_iter()
+                .map(|(f, s)| (f, s.mean, s.std))
+                .collect(),
+            dashed: g.reference,
+        })
+        .collect();
+    let title = args.title.clone().unwrap_or_else(|| tasks.join(", "));
+    write_bands(&args.out, &title, &bands, max_frame)
+        .with_context(|| format!("writing the plot {}", args.out.display()))?;
+
+    print!("{}", table::markdown(&groups, &frames));
+    println!("wrote {}", args.out.display());
+    if let Some(path) = &args.csv {
+        write_bytes_atomically(path, table::csv(&groups, &frames).as_bytes())
+            .with_context(|| format!("writing {}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
