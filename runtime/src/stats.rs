@@ -136,7 +136,7 @@ pub struct Row {
 /// misses.
 #[derive(Debug, Clone, Serialize)]
 pub struct LoopReport {
-    /// One row per stage (render, preprocess, infer, actuate/step, whole tick, …).
+    /// One row per stage (render, stack/convert, infer, actuate/step, whole tick, …).
     pub stages: Vec<Row>,
     /// Wake-up jitter: how late each on-time tick was released after its deadline.
     pub jitter: Summary,

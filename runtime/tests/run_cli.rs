@@ -60,7 +60,7 @@ fn a_pixel_policy_runs_a_full_episode_and_reports_every_stage() {
         stages,
         [
             "render",
-            "preprocess",
+            "stack/convert",
             "infer",
             "actuate/step",
             "whole tick"

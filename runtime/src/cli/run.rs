@@ -1,10 +1,11 @@
 //! `runtime run`: a policy driving a simulated DMC task in a fixed-rate control loop.
 //!
-//! Each tick: observe (render + preprocess for pixel policies, read the state for state
-//! policies), infer, actuate (the physics of `action_repeat` control steps). Ticks are due
-//! at `start + k·period` with period = control timestep × action repeat (the rate the
-//! policy was trained to act at), unless `--hz` or `--fast` says otherwise. At the end:
-//! episode returns, per-stage latency percentiles, wake-up jitter and deadline misses.
+//! Each tick: observe (pixel policies: render the camera frame, stack it with the previous
+//! ones, convert to f32 for models that take floats — u8 models convert inside the graph;
+//! state policies: read the state), infer, actuate (the physics of `action_repeat` control
+//! steps). Ticks are due at `start + k·period` with period = control timestep × action repeat
+//! (the rate the policy was trained to act at), unless `--hz` or `--fast` says otherwise. At
+//! the end: episode returns, per-stage latency percentiles, wake-up jitter and deadline misses.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -78,7 +79,7 @@ struct Output {
 /// Per-stage recorders.
 struct Stages {
     render: LatencyRecorder,
-    preprocess: LatencyRecorder,
+    stack_convert: LatencyRecorder,
     infer: LatencyRecorder,
     actuate: LatencyRecorder,
     tick: LatencyRecorder,
@@ -90,7 +91,7 @@ impl Stages {
         let r = |name: &str| LatencyRecorder::with_capacity(name, capacity);
         Stages {
             render: r("render"),
-            preprocess: r("preprocess"),
+            stack_convert: r("stack/convert"),
             infer: r("infer"),
             actuate: r("actuate/step"),
             tick: r("whole tick"),
@@ -243,7 +244,7 @@ pub fn run(args: Args) -> Result<()> {
                         }
                     }
                     stages.render.record(t2 - t);
-                    stages.preprocess.record(t2.elapsed());
+                    stages.stack_convert.record(t2.elapsed());
                     if let (Some(g), 0) = (gif.as_mut(), episode) {
                         g.push(env.newest_rgb());
                     }
@@ -305,7 +306,7 @@ pub fn run(args: Args) -> Result<()> {
     let mut rows: Vec<&LatencyRecorder> = Vec::new();
     for r in [
         &stages.render,
-        &stages.preprocess,
+        &stages.stack_convert,
         &stages.infer,
         &stages.actuate,
         &stages.tick,
