@@ -50,6 +50,8 @@ fn draw(title: &str, bands: &[Band<'_>], max_frame: u64, buf: &mut [u8]) -> Resu
         .x_desc("frames")
         .y_desc("evaluation return (mean ± std over seeds)")
         .x_labels(8)
+        .x_label_formatter(&|f| crate::compare::table::frame_label(*f))
+        .y_label_formatter(&|v| format!("{v:.0}"))
         .draw()
         .map_err(|e| e.to_string())?;
     for (i, band) in bands.iter().enumerate() {

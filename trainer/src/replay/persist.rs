@@ -1,5 +1,6 @@
 //! Saving and loading the whole replay (`--save-replay`), as a [`container`](crate::container)
-//! file: JSON metadata, then the raw little-endian arrays.
+//! file: JSON metadata, then the raw little-endian arrays of the slots written so far (a run
+//! that fills 30k of 1M slots writes 30k, not 21 GB of empty frames at every checkpoint).
 
 use std::io::Write;
 use std::path::Path;
@@ -36,6 +37,10 @@ struct Meta {
     written: usize,
     episodes_added: u64,
     steps_added: u64,
+    /// Slots whose arrays follow (the first `stored` of each array). Files written before this
+    /// field existed hold every slot of the capacity.
+    #[serde(default)]
+    stored: Option<usize>,
 }
 
 fn write_f32s(w: &mut dyn Write, v: &[f32]) -> std::io::Result<()> {
@@ -60,8 +65,16 @@ fn read_f32s(r: &mut PayloadReader, v: &mut [f32]) -> Result<(), ContainerError>
 }
 
 impl Replay {
-    /// Writes the replay to `path` atomically.
+    /// Writes the replay to `path` atomically: the slots written so far (the ring fills from
+    /// slot 0, so they are the first `written` of each array).
     pub fn save(&self, path: &Path) -> Result<(), WriteError> {
+        self.write_file(path, Some(self.written))
+    }
+
+    /// Writes the first `stored` slots, or (`None`) every slot of the capacity without saying
+    /// so, as files were written before `Meta::stored` existed.
+    fn write_file(&self, path: &Path, stored: Option<usize>) -> Result<(), WriteError> {
+        let n = stored.unwrap_or(self.capacity);
         let layout = match self.layout {
             ObsLayout::Pixels {
                 stack,
@@ -84,6 +97,7 @@ impl Replay {
             written: self.written,
             episodes_added: self.episodes_added,
             steps_added: self.steps_added,
+            stored,
         };
         let meta = serde_json::to_vec(&meta).map_err(|e| WriteError {
             path: path.to_path_buf(),
@@ -92,18 +106,20 @@ impl Replay {
         container::write(path, REPLAY, |w| {
             w.write_all(&(meta.len() as u64).to_le_bytes())?;
             w.write_all(&meta)?;
-            w.write_all(&self.frames)?;
-            write_f32s(w, &self.states)?;
-            write_f32s(w, &self.actions)?;
-            write_f32s(w, &self.rewards)?;
-            write_f32s(w, &self.discounts)?;
-            let ids: Vec<u8> = self
-                .episode_of
+            w.write_all(&self.frames[..n * self.frame_values()])?;
+            write_f32s(w, &self.states[..n * self.state_values()])?;
+            write_f32s(w, &self.actions[..n * self.action_dim])?;
+            write_f32s(w, &self.rewards[..n])?;
+            write_f32s(w, &self.discounts[..n])?;
+            let ids: Vec<u8> = self.episode_of[..n]
                 .iter()
                 .flat_map(|x| x.to_le_bytes())
                 .collect();
             w.write_all(&ids)?;
-            let steps: Vec<u8> = self.step_of.iter().flat_map(|x| x.to_le_bytes()).collect();
+            let steps: Vec<u8> = self.step_of[..n]
+                .iter()
+                .flat_map(|x| x.to_le_bytes())
+                .collect();
             w.write_all(&steps)
         })
     }
@@ -143,26 +159,35 @@ impl Replay {
                 meta.action_dim
             )));
         }
+        let n = meta.stored.unwrap_or(meta.capacity);
+        if meta.head >= meta.capacity || meta.written > n || n > meta.capacity {
+            return Err(r.payload_error("write position outside the capacity".into()));
+        }
+        // Check the claimed sizes against the file before allocating the capacity.
+        let slot_bytes = Replay::bytes_per_slot(layout, action_dim) as u64;
+        if (n as u64).saturating_mul(slot_bytes) > r.remaining() {
+            return Err(r.payload_error(format!(
+                "{n} slots of {slot_bytes} B do not fit in the rest of the file"
+            )));
+        }
         let mut replay = Replay::new(layout, action_dim, meta.capacity, meta.nstep, meta.discount);
-        r.read_exact(&mut replay.frames)?;
-        read_f32s(&mut r, &mut replay.states)?;
-        read_f32s(&mut r, &mut replay.actions)?;
-        read_f32s(&mut r, &mut replay.rewards)?;
-        read_f32s(&mut r, &mut replay.discounts)?;
-        let mut ids = vec![0u8; 8 * meta.capacity];
+        let (frame_values, state_values) = (replay.frame_values(), replay.state_values());
+        r.read_exact(&mut replay.frames[..n * frame_values])?;
+        read_f32s(&mut r, &mut replay.states[..n * state_values])?;
+        read_f32s(&mut r, &mut replay.actions[..n * action_dim])?;
+        read_f32s(&mut r, &mut replay.rewards[..n])?;
+        read_f32s(&mut r, &mut replay.discounts[..n])?;
+        let mut ids = vec![0u8; 8 * n];
         r.read_exact(&mut ids)?;
         for (x, b) in replay.episode_of.iter_mut().zip(ids.chunks_exact(8)) {
             let mut a = [0u8; 8];
             a.copy_from_slice(b);
             *x = u64::from_le_bytes(a);
         }
-        let mut steps = vec![0u8; 4 * meta.capacity];
+        let mut steps = vec![0u8; 4 * n];
         r.read_exact(&mut steps)?;
         for (x, b) in replay.step_of.iter_mut().zip(steps.chunks_exact(4)) {
             *x = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-        }
-        if meta.head >= meta.capacity || meta.written > meta.capacity {
-            return Err(r.payload_error("write position outside the capacity".into()));
         }
         replay.head = meta.head;
         replay.written = meta.written;
@@ -170,5 +195,31 @@ impl Replay {
         replay.steps_added = meta.steps_added;
         r.finish()?;
         Ok(replay)
+    }
+}
+
+impl Replay {
+    /// u8 frame values per slot (0 for state replays).
+    fn frame_values(&self) -> usize {
+        match self.layout {
+            ObsLayout::Pixels { .. } => self.layout.frame_len(),
+            ObsLayout::State { .. } => 0,
+        }
+    }
+
+    /// f32 state values per slot (0 for pixel replays).
+    fn state_values(&self) -> usize {
+        match self.layout {
+            ObsLayout::State { dim } => dim,
+            ObsLayout::Pixels { .. } => 0,
+        }
+    }
+}
+
+#[cfg(test)]
+impl Replay {
+    /// Writes the file as d3rq wrote it before only the written slots were saved.
+    pub(crate) fn save_every_slot(&self, path: &Path) -> Result<(), WriteError> {
+        self.write_file(path, None)
     }
 }

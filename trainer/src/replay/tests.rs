@@ -353,3 +353,46 @@ fn saved_replay_loads_identically_and_damage_is_reported() {
         .contains("truncated"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn saved_replay_holds_only_written_slots_and_old_full_files_still_load() {
+    let mut replay = Replay::new(PIX, 2, 1000, 2, 0.9);
+    replay
+        .add_episode(&pixel_episode(1, &[1.0, 2.0, 3.0], &[1.0, 0.5, 1.0]))
+        .unwrap();
+    replay
+        .add_episode(&pixel_episode(2, &[4.0; 9], &[1.0; 9]))
+        .unwrap();
+    let dir = std::env::temp_dir().join(format!("d3rq-replay-slots-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (new, old) = (dir.join("new.d3rq"), dir.join("old.d3rq"));
+    replay.save(&new).unwrap();
+    replay.save_every_slot(&old).unwrap();
+    let slot = Replay::bytes_per_slot(PIX, 2) as u64;
+    let new_len = std::fs::metadata(&new).unwrap().len();
+    assert!(
+        new_len < 20 * slot,
+        "{new_len} B for {} written slots of {slot} B",
+        replay.len()
+    );
+    assert!(std::fs::metadata(&old).unwrap().len() > 1000 * slot);
+    let expected = replay.sample(64, true, &mut Rng::new(3)).unwrap();
+    for path in [&new, &old] {
+        let back = Replay::load(path, PIX, 2).unwrap();
+        assert_eq!(back.len(), replay.len());
+        assert_eq!(back.capacity(), 1000);
+        assert_eq!(back.sample(64, true, &mut Rng::new(3)).unwrap(), expected);
+    }
+    // Slots after the saved ones are empty and stay usable: adding continues at the head.
+    let mut back = Replay::load(&new, PIX, 2).unwrap();
+    replay
+        .add_episode(&pixel_episode(3, &[5.0; 4], &[1.0; 4]))
+        .unwrap();
+    back.add_episode(&pixel_episode(3, &[5.0; 4], &[1.0; 4]))
+        .unwrap();
+    assert_eq!(
+        back.sample(64, true, &mut Rng::new(4)).unwrap(),
+        replay.sample(64, true, &mut Rng::new(4)).unwrap()
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
