@@ -51,7 +51,7 @@ fn random_return(env: &mut StateEnv, seed: u32, state: &mut u64) -> f64 {
 
 #[test]
 fn shipped_pixel_policy_balances_from_pixels_far_above_random() {
-    let policy = Policy::load(&model()).expect("models/ ships a pixel policy that loads");
+    let policy = Policy::load(model()).expect("models/ ships a pixel policy that loads");
     let info = policy.info();
     assert_eq!(info.task.as_deref(), Some("cartpole_balance"));
     assert_eq!(info.obs_kind, ObsKind::Pixels);
