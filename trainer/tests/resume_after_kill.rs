@@ -78,10 +78,18 @@ fn sigkilled_run_resumes_with_counters_continuing() {
         std::thread::sleep(Duration::from_millis(50));
     };
     // The checkpoint on disk after the kill is intact (atomic writes), maybe newer than seen.
-    let at_kill = checkpoint::load(&dir.join(checkpoint::CHECKPOINT_FILE))
+    let state = checkpoint::load(&dir.join(checkpoint::CHECKPOINT_FILE))
         .unwrap()
-        .state
-        .counters;
+        .state;
+    // An evaluation due at a checkpoint's frame runs first, so the checkpoint records the
+    // evaluation of its own weights (every 2000 frames here, checkpoints every 1000).
+    let frame = state.counters.global_step * 2;
+    assert_eq!(
+        state.last_eval_frame,
+        Some(frame / 2000 * 2000),
+        "at frame {frame}"
+    );
+    let at_kill = state.counters;
     assert!(at_kill.global_step >= killed_at.global_step);
     assert!(
         at_kill.global_step * 2 < FRAMES,
