@@ -126,39 +126,29 @@ fn names_what_is_wrong_with_its_inputs() {
     assert!(err.contains("is not a run directory"), "{err}");
 
     let run = fake_run(&root, "distributional", 1, &[(0, 1.0), (10_000, 2.0)]);
-    let bad = root.join("bad.csv");
-    std::fs::write(&bad, "agent,task,seed,frame\nDrQ-v2,cartpole_balance,1,0\n").unwrap();
-    let out = trainer()
-        .arg("compare")
-        .arg(&run)
-        .arg("--reference")
-        .arg(&bad)
-        .arg("--out")
-        .arg(root.join("x.png"))
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+    // The error `trainer compare` gives for a reference CSV of this text.
+    let reference_error = |text: &str| {
+        let bad = root.join("bad.csv");
+        std::fs::write(&bad, text).unwrap();
+        let out = trainer()
+            .arg("compare")
+            .arg(&run)
+            .arg("--reference")
+            .arg(&bad)
+            .arg("--out")
+            .arg(root.join("x.png"))
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let err = reference_error("agent,task,seed,frame\nDrQ-v2,cartpole_balance,1,0\n");
     assert!(
         err.contains("bad.csv") && err.contains("episode_reward"),
         "{err}"
     );
-
-    std::fs::write(
-        &bad,
-        "agent,task,seed,frame,episode_reward\nDrQ-v2,cartpole_balance,1,0,nan\n",
-    )
-    .unwrap();
-    let out = trainer()
-        .arg("compare")
-        .arg(&run)
-        .arg("--reference")
-        .arg(&bad)
-        .arg("--out")
-        .arg(root.join("x.png"))
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err =
+        reference_error("agent,task,seed,frame,episode_reward\nDrQ-v2,cartpole_balance,1,0,nan\n");
     assert!(
         err.contains("line 2") && err.contains("not a finite number"),
         "{err}"
