@@ -204,6 +204,9 @@ pub enum ConfigError {
         /// What is wrong and what is allowed.
         reason: String,
     },
+    /// The task is not one of the Control Suite's.
+    #[error("{0}; pass --task with one of them")]
+    UnknownTask(String),
     /// The task has no DrQ-v2 difficulty and none was given.
     #[error(
         "task `{0}` is not in DrQ-v2's difficulty table; pass --set difficulty=easy|medium|hard"
@@ -326,6 +329,8 @@ impl Config {
             .and_then(Value::as_str)
             .unwrap_or_default()
             .to_string();
+        // dmc's message names the known tasks.
+        dmc::suite::get(&task).map_err(|e| ConfigError::UnknownTask(e.to_string()))?;
         let requested: Difficulty = user_table
             .get("difficulty")
             .cloned()
@@ -549,6 +554,28 @@ mod tests {
         assert_eq!(c.replay_capacity, 1_000_000);
         assert!((c.v_max() - 200.0).abs() < 1e-9);
         assert_eq!(c.num_atoms, 51);
+    }
+
+    #[test]
+    fn an_unknown_task_is_named_with_the_known_ones() {
+        let e = resolve(&["task=nope"]).unwrap_err().to_string();
+        assert!(e.contains("unknown task 'nope'"), "{e}");
+        assert!(
+            e.contains("cartpole_swingup") && e.contains("walker_walk"),
+            "{e}"
+        );
+        // DrQ-v2's cup_catch under the suite's name.
+        let c = resolve(&["task=ball_in_cup_catch"]).unwrap();
+        assert_eq!(c.difficulty, Difficulty::Easy);
+        // A suite task without a DrQ-v2 difficulty still asks for one.
+        let e = resolve(&["task=fish_swim"]).unwrap_err().to_string();
+        assert!(e.contains("difficulty"), "{e}");
+        assert_eq!(
+            resolve(&["task=fish_swim", "difficulty=medium"])
+                .unwrap()
+                .difficulty,
+            Difficulty::Medium
+        );
     }
 
     #[test]
