@@ -81,12 +81,22 @@ pub fn run(args: CompareArgs) -> Result<()> {
     write_bands(&args.out, &title, &bands, max_frame)
         .with_context(|| format!("writing the plot {}", args.out.display()))?;
 
-    print!("{}", table::markdown(&groups, &frames));
-    println!("wrote {}", args.out.display());
+    let mut report = table::markdown(&groups, &frames);
+    report.push_str(&format!("wrote {}\n", args.out.display()));
     if let Some(path) = &args.csv {
         write_bytes_atomically(path, table::csv(&groups, &frames).as_bytes())
             .with_context(|| format!("writing {}", path.display()))?;
-        println!("wrote {}", path.display());
+        report.push_str(&format!("wrote {}\n", path.display()));
     }
-    Ok(())
+    print_report(&report)
+}
+
+/// Prints `text` to stdout; a reader that closed the pipe early (`| head`) is not an error.
+fn print_report(text: &str) -> Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(()),
+    }
 }
