@@ -43,7 +43,7 @@ pub fn write_atomically(
 
 /// Writes an RGB frame (rows top first) as a PNG.
 pub fn write_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
-    if rgb.len() != (width * height * 3) as usize {
+    if rgb.len() as u128 != width as u128 * height as u128 * 3 {
         return Err(write_error(
             path,
             format!("frame has {} bytes, expected {width}x{height}x3", rgb.len()),

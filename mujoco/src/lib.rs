@@ -24,7 +24,7 @@ pub use guard::take_warning_messages;
 pub use model::{DisableFlag, Model};
 pub use mujoco_sys as sys;
 pub use names::ObjKind;
-pub use render::{Camera, RenderOptions, Renderer};
+pub use render::{Camera, RenderOptions, Renderer, MAX_RENDER_SIDE};
 
 /// The MuJoCo library version as a string, e.g. "2.2.2".
 pub fn mujoco_version() -> String {

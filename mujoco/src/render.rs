@@ -24,6 +24,36 @@ const GL_FLOAT: u32 = 0x1406;
 const DEPTH_BITS: i32 = 24;
 const STENCIL_BITS: i32 = 8;
 
+/// The largest frame or offscreen-buffer side OSMesa renders (Mesa's `SWRAST_MAX_WIDTH` and
+/// `SWRAST_MAX_HEIGHT`). Larger sizes are refused before anything is allocated: a 100 000-pixel
+/// side would otherwise ask for 160 GB for the context's framebuffer and abort the process.
+pub const MAX_RENDER_SIDE: u32 = 16384;
+
+/// Refuses a `what` of `w`×`h` pixels that OSMesa cannot render.
+fn check_side(what: &str, w: u32, h: u32) -> Result<()> {
+    if w > MAX_RENDER_SIDE || h > MAX_RENDER_SIDE {
+        return Err(Error::Render(format!(
+            "{what} {w}x{h} is larger than OSMesa renders ({MAX_RENDER_SIDE} pixels a side); \
+             ask for a smaller size"
+        )));
+    }
+    Ok(())
+}
+
+/// `len` copies of `zero`, or an error naming `what` when the memory is not there (instead of
+/// the allocator's abort).
+fn try_filled<T: Clone>(len: usize, zero: T, what: &str) -> Result<Vec<T>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(len).map_err(|_| {
+        Error::Render(format!(
+            "{what} needs {} MB, which cannot be allocated; ask for a smaller size",
+            (len as u128 * std::mem::size_of::<T>() as u128) >> 20
+        ))
+    })?;
+    v.resize(len, zero);
+    Ok(v)
+}
+
 /// Which camera to render from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Camera {
@@ -151,6 +181,10 @@ impl Renderer {
                 options.width, options.height
             )));
         }
+        check_side("frame", options.width, options.height)?;
+        if let Some((w, h)) = options.offscreen {
+            check_side("offscreen buffer", w, h)?;
+        }
         // The model's visual settings decide the buffer, shadow map and multisampling in
         // mjr_makeContext; overrides go into a shallow copy of the model struct so the
         // shared model is not touched.
@@ -169,6 +203,17 @@ impl Renderer {
             vis_model.vis.global.offwidth.max(1),
             vis_model.vis.global.offheight.max(1),
         );
+        check_side(
+            "offscreen buffer (<visual><global offwidth offheight>)",
+            window_size.0 as u32,
+            window_size.1 as u32,
+        )?;
+        let window = try_filled(
+            window_size.0 as usize * window_size.1 as usize * 4,
+            0.0f32,
+            "the GL framebuffer",
+        )?;
+        let bottom_up = try_filled(options.frame_len(), 0u8, "the frame buffer")?;
 
         // SAFETY: creating a context has no preconditions; NULL means failure.
         let gl = unsafe {
@@ -187,14 +232,14 @@ impl Renderer {
         }
         let mut r = Renderer {
             gl,
-            window: vec![0.0; window_size.0 as usize * window_size.1 as usize * 4],
+            window,
             window_size,
             // SAFETY: these are plain C structs for which zero bytes are valid; the
             // mjv/mjr default functions below initialise them.
             context: unsafe { Box::<sys::mjrContext>::new_zeroed().assume_init() },
             scene: unsafe { Box::<sys::mjvScene>::new_zeroed().assume_init() },
             option: unsafe { Box::<sys::mjvOption>::new_zeroed().assume_init() },
-            bottom_up: vec![0; options.frame_len()],
+            bottom_up,
             shape: ModelShape::of(model.raw()),
             options,
         };

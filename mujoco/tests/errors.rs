@@ -140,6 +140,36 @@ fn frames_larger_than_the_offscreen_buffer_are_refused() {
 }
 
 #[test]
+fn sizes_beyond_what_osmesa_renders_are_refused_before_allocating() {
+    let model = Model::from_xml_str(MINIMAL, std::env::temp_dir()).unwrap();
+    // 100 000² would ask for 160 GB (the GL framebuffer is RGBA f32) and abort.
+    for options in [
+        RenderOptions::new(100_000, 100_000),
+        RenderOptions::fast(100_000, 100_000),
+        RenderOptions::fast(100_000, 1),
+        RenderOptions {
+            offscreen: Some((mujoco::MAX_RENDER_SIDE + 1, 64)),
+            ..RenderOptions::new(64, 64)
+        },
+    ] {
+        let err = Renderer::new(&model, options.clone())
+            .err()
+            .unwrap_or_else(|| panic!("{options:?} should be refused"));
+        assert!(err.to_string().contains("16384 pixels a side"), "{err}");
+    }
+    // The model's own buffer size, from its XML, is checked too.
+    let huge = MINIMAL.replace(
+        "<worldbody>",
+        r#"<visual><global offwidth="100000" offheight="100000"/></visual><worldbody>"#,
+    );
+    let model = Model::from_xml_str(&huge, std::env::temp_dir()).unwrap();
+    let err = Renderer::new(&model, RenderOptions::new(64, 64))
+        .err()
+        .expect("should refuse");
+    assert!(err.to_string().contains("offwidth offheight"), "{err}");
+}
+
+#[test]
 fn render_checks_buffer_size_and_camera() {
     let model = Arc::new(Model::from_xml_str(MINIMAL, std::env::temp_dir()).unwrap());
     let mut data = Data::new(model.clone()).unwrap();

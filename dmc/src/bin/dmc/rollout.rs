@@ -176,7 +176,7 @@ pub fn render(args: RenderArgs) -> Result<()> {
     };
     let mut renderer = mujoco::Renderer::new(env.physics().model(), opts)?;
     let camera = mujoco::Camera::Fixed(args.camera.unwrap_or(def.pixel_camera));
-    let mut frame = vec![0u8; (args.size * args.size * 3) as usize];
+    let mut frame = vec![0u8; renderer.options().frame_len()];
     let mut gif = args
         .gif
         .as_ref()
