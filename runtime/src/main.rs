@@ -14,7 +14,7 @@ use clap::{Parser, Subcommand};
 #[command(
     name = "runtime",
     version,
-    about = "d3rq policy runtime (tract-onnx, no libtorch)"
+    about = "d3rq policy runtime (native kernels, tract-onnx fallback; no libtorch)"
 )]
 struct Cli {
     #[command(subcommand)]

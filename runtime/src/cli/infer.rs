@@ -3,6 +3,7 @@
 use super::ModelArgs;
 use anyhow::{bail, Context};
 use clap::ValueEnum;
+use runtime::ElemType;
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -19,9 +20,10 @@ pub struct Args {
     #[arg(long)]
     count: usize,
     /// Element type in the raw file: u8 (converted to float for float models) or f32
-    /// (little-endian, float models only).
-    #[arg(long, value_enum, default_value_t = RawType::U8)]
-    obs_type: RawType,
+    /// (little-endian, float models only). Default: the model's input type, so a file of
+    /// f32 state observations is read as floats without being told.
+    #[arg(long, value_enum)]
+    obs_type: Option<RawType>,
 }
 
 /// `--obs-type`.
@@ -35,7 +37,11 @@ enum RawType {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let mut policy = args.model.load()?;
     let per_obs = policy.info().obs_len();
-    let elem = match args.obs_type {
+    let obs_type = args.obs_type.unwrap_or(match policy.info().input_type {
+        ElemType::U8 => RawType::U8,
+        ElemType::F32 => RawType::F32,
+    });
+    let elem = match obs_type {
         RawType::U8 => 1,
         RawType::F32 => 4,
     };
@@ -49,14 +55,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             raw.len(),
             args.count,
             &policy.info().input_shape[1..],
-            args.obs_type
+            obs_type
         );
     }
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
     for i in 0..args.count {
         let bytes = &raw[i * per_obs * elem..(i + 1) * per_obs * elem];
-        let action = match args.obs_type {
+        let action = match obs_type {
             RawType::U8 => policy.act(bytes),
             RawType::F32 => {
                 let floats: Vec<f32> = bytes
