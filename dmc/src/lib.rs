@@ -31,4 +31,4 @@ pub use physics::Physics;
 pub use pixel_env::{Look, PixelEnv, PixelOptions};
 pub use state_env::{AgentStep, StateEnv};
 pub use task::{Task, TaskDef};
-pub use vec_env::{StepResult, VecPixelEnv};
+pub use vec_env::{ProcessOptions, StepResult, VecPixelEnv};

@@ -6,12 +6,14 @@
 //! rasterized one at a time. Worker processes each have their own, and their frames/s grow
 //! with the workers up to the cores. Both give the same observations, rewards and errors.
 
+mod deadline;
 mod processes;
 mod threads;
 pub(crate) mod wire;
 
 use std::path::Path;
 use std::process::Command;
+use std::time::Duration;
 
 use crate::error::{Error, Result};
 use crate::pixel_env::PixelOptions;
@@ -26,6 +28,29 @@ pub struct StepResult {
     pub discount: f64,
     /// Episode ended.
     pub last: bool,
+}
+
+/// How the process backend treats its workers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProcessOptions {
+    /// How long a worker may take to answer one command (or to build its env) before it is
+    /// called hung: it is then killed and the call fails with an [`Error::Worker`] naming it.
+    /// A pixel step takes milliseconds; the default, [`ProcessOptions::DEFAULT_REPLY_TIMEOUT`],
+    /// leaves room for a machine loaded many times over.
+    pub reply_timeout: Duration,
+}
+
+impl ProcessOptions {
+    /// 60 s.
+    pub const DEFAULT_REPLY_TIMEOUT: Duration = Duration::from_secs(60);
+}
+
+impl Default for ProcessOptions {
+    fn default() -> Self {
+        ProcessOptions {
+            reply_timeout: Self::DEFAULT_REPLY_TIMEOUT,
+        }
+    }
 }
 
 enum Backend {
@@ -68,10 +93,11 @@ impl VecPixelEnv {
     /// the number of cores, unless that variable is set here or on `command` already.
     /// All workers start at once; this returns when every one has built its env.
     ///
-    /// A worker that cannot start, exits, crashes or writes anything but the protocol
-    /// gives an [`Error::Worker`] naming the worker (index and pid), how its process
-    /// ended and the end of its stderr — for that call and every later one. Dropping the
-    /// env stops the workers (killing any that do not exit within a second) and reaps them.
+    /// A worker that cannot start, exits, crashes, writes anything but the protocol or
+    /// hangs (no reply within [`ProcessOptions::DEFAULT_REPLY_TIMEOUT`]) gives an
+    /// [`Error::Worker`] naming the worker (index and pid), how its process ended and the
+    /// end of its stderr — for that call and every later one. Dropping the env stops the
+    /// workers (killing any that do not exit within a second) and reaps them.
     pub fn spawn_processes(
         def: &'static TaskDef,
         xml_dir: &Path,
@@ -79,8 +105,20 @@ impl VecPixelEnv {
         n: usize,
         command: Command,
     ) -> Result<VecPixelEnv> {
+        Self::spawn_processes_with(def, xml_dir, options, n, command, ProcessOptions::default())
+    }
+
+    /// [`VecPixelEnv::spawn_processes`] with the workers' reply timeout chosen.
+    pub fn spawn_processes_with(
+        def: &'static TaskDef,
+        xml_dir: &Path,
+        options: PixelOptions,
+        n: usize,
+        command: Command,
+        process_options: ProcessOptions,
+    ) -> Result<VecPixelEnv> {
         let (procs, obs_len, action_len) =
-            processes::Processes::spawn(def, xml_dir, options, n, command)?;
+            processes::Processes::spawn(def, xml_dir, options, n, command, process_options)?;
         Ok(VecPixelEnv::with(
             Backend::Processes(procs),
             n,

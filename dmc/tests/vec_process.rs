@@ -144,6 +144,57 @@ fn a_killed_worker_is_named_and_keeps_failing() {
 }
 
 #[test]
+fn a_worker_that_hangs_without_exiting_times_out_and_is_killed() {
+    let def = dmc::suite::get("cartpole_swingup").unwrap();
+    let timeout = std::time::Duration::from_secs(2);
+    let options = dmc::ProcessOptions {
+        reply_timeout: timeout,
+    };
+    let mut venv =
+        VecPixelEnv::spawn_processes_with(def, &xml_dir(), fast(), 2, worker_command(), options)
+            .unwrap();
+    venv.reset(&[Some(0), Some(1)]).unwrap();
+    // SIGSTOP: the process is alive, holds its pipes open, and never answers.
+    let pid = venv.worker_pids().unwrap()[0];
+    let stopped = Command::new("kill")
+        .args(["-STOP", &pid.to_string()])
+        .status()
+        .unwrap();
+    assert!(stopped.success());
+    let start = std::time::Instant::now();
+    let e = venv.step(&[0.0, 0.0]).unwrap_err().to_string();
+    let waited = start.elapsed();
+    assert!(waited >= timeout && waited.as_secs() < 15, "{waited:?}");
+    assert!(
+        e.contains("worker 0") && e.contains(&format!("pid {pid}")),
+        "{e}"
+    );
+    assert!(e.contains("no reply within 2.0 s"), "{e}");
+    assert!(e.contains("killed"), "{e}");
+    // It was reaped: no such process any more.
+    let gone = Command::new("kill")
+        .args(["-0", &pid.to_string()])
+        .output()
+        .unwrap();
+    assert!(!gone.status.success(), "worker {pid} still exists");
+    assert_eq!(venv.reset(&[None, None]).unwrap_err().to_string(), e);
+
+    // Hanging before the env is built: the wait for its ready reply is bounded too.
+    let mut c = Command::new("sh");
+    c.args(["-c", "exec sleep 30"]);
+    let start = std::time::Instant::now();
+    let e = VecPixelEnv::spawn_processes_with(def, &xml_dir(), fast(), 1, c, options)
+        .err()
+        .expect("a silent worker is an error")
+        .to_string();
+    assert!(start.elapsed().as_secs() < 15, "it waited for the child");
+    assert!(
+        e.contains("starting its env") && e.contains("no reply within"),
+        "{e}"
+    );
+}
+
+#[test]
 fn a_worker_that_exits_is_named_with_its_status_and_stderr() {
     let def = dmc::suite::get("cartpole_swingup").unwrap();
     let mut c = Command::new("sh");

@@ -16,8 +16,9 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use super::deadline::DeadlineReader;
 use super::wire::{self, Hello};
-use super::StepResult;
+use super::{ProcessOptions, StepResult};
 use crate::error::{Error, Result};
 use crate::pixel_env::PixelOptions;
 use crate::task::TaskDef;
@@ -36,7 +37,7 @@ struct Worker {
     who: String,
     child: Child,
     stdin: Option<ChildStdin>,
-    stdout: BufReader<ChildStdout>,
+    stdout: BufReader<DeadlineReader<ChildStdout>>,
     /// The last [`STDERR_TAIL`] bytes the worker wrote to stderr, filled by `stderr_thread`.
     stderr: Arc<Mutex<Vec<u8>>>,
     stderr_thread: Option<JoinHandle<()>>,
@@ -51,6 +52,8 @@ pub(crate) struct Processes {
     /// Command bytes of one worker, reused.
     buf: Vec<u8>,
     obs_len: usize,
+    /// How long a worker may take to answer before it is called hung and killed.
+    reply_timeout: Duration,
 }
 
 impl Processes {
@@ -62,6 +65,7 @@ impl Processes {
         options: PixelOptions,
         n: usize,
         mut command: Command,
+        process_options: ProcessOptions,
     ) -> Result<(Processes, usize, usize)> {
         let n = n.max(1);
         let task = def.name();
@@ -91,6 +95,7 @@ impl Processes {
             workers: Vec::with_capacity(n),
             buf: Vec::new(),
             obs_len: 0,
+            reply_timeout: process_options.reply_timeout,
         };
         for index in 0..n {
             let worker = start(&task, index, &mut command).map_err(|e| Error::Worker {
@@ -220,6 +225,7 @@ impl Processes {
             }
             let obs = &mut observations[i * obs_len..(i + 1) * obs_len];
             let w = &mut self.workers[i];
+            w.stdout.get_mut().wait_at_most(self.reply_timeout);
             match read_reply(&mut w.stdout, obs, &w.who) {
                 Ok(Ok(result)) => results[i] = result,
                 Ok(Err(env_error)) => {
@@ -242,6 +248,7 @@ impl Processes {
     /// Reads the ready reply: the observation and action lengths.
     fn read_ready(&mut self, i: usize) -> io::Result<Result<(usize, usize)>> {
         let w = &mut self.workers[i];
+        w.stdout.get_mut().wait_at_most(self.reply_timeout);
         let (r, who) = (&mut w.stdout, &w.who);
         wire::read_magic(r, wire::REPLY_MAGIC)?;
         match wire::read_u8(r)? {
@@ -321,7 +328,7 @@ fn start(task: &str, index: usize, command: &mut Command) -> io::Result<Worker> 
         who: format!("{task} worker {index} (pid {})", child.id()),
         child,
         stdin: Some(stdin),
-        stdout: BufReader::with_capacity(1 << 16, stdout),
+        stdout: BufReader::with_capacity(1 << 16, DeadlineReader::new(stdout)),
         stderr: tail,
         stderr_thread: Some(stderr_thread),
         failed: None,
@@ -401,11 +408,7 @@ fn set_rasterizer_threads(command: &mut Command, n: usize) {
 }
 
 /// Reads one reply into `obs`: the step's result, or the env's error.
-fn read_reply(
-    r: &mut BufReader<ChildStdout>,
-    obs: &mut [u8],
-    who: &str,
-) -> io::Result<Result<StepResult>> {
+fn read_reply(r: &mut impl Read, obs: &mut [u8], who: &str) -> io::Result<Result<StepResult>> {
     wire::read_magic(r, wire::REPLY_MAGIC)?;
     match wire::read_u8(r)? {
         wire::STATUS_OK => {
