@@ -30,17 +30,23 @@ pub struct StepResult {
     pub last: bool,
 }
 
-/// How the process backend treats its workers.
+/// How long the process backend waits for its workers before calling one hung: it is then
+/// killed and the call fails with an [`Error::Worker`] naming it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ProcessOptions {
-    /// How long a worker may take to answer one command (or to build its env) before it is
-    /// called hung: it is then killed and the call fails with an [`Error::Worker`] naming it.
-    /// A pixel step takes milliseconds; the default, [`ProcessOptions::DEFAULT_REPLY_TIMEOUT`],
-    /// leaves room for a machine loaded many times over.
+    /// For building its env (loading the model, creating the GL context), from the hello to
+    /// the ready reply; [`ProcessOptions::DEFAULT_START_TIMEOUT`] by default, as that takes
+    /// seconds on a loaded machine.
+    pub start_timeout: Duration,
+    /// For answering one command (a reset or a step, which take milliseconds);
+    /// [`ProcessOptions::DEFAULT_REPLY_TIMEOUT`] by default, room for a machine loaded many
+    /// times over.
     pub reply_timeout: Duration,
 }
 
 impl ProcessOptions {
+    /// 120 s.
+    pub const DEFAULT_START_TIMEOUT: Duration = Duration::from_secs(120);
     /// 60 s.
     pub const DEFAULT_REPLY_TIMEOUT: Duration = Duration::from_secs(60);
 }
@@ -48,6 +54,7 @@ impl ProcessOptions {
 impl Default for ProcessOptions {
     fn default() -> Self {
         ProcessOptions {
+            start_timeout: Self::DEFAULT_START_TIMEOUT,
             reply_timeout: Self::DEFAULT_REPLY_TIMEOUT,
         }
     }
@@ -94,7 +101,7 @@ impl VecPixelEnv {
     /// All workers start at once; this returns when every one has built its env.
     ///
     /// A worker that cannot start, exits, crashes, writes anything but the protocol or
-    /// hangs (no reply within [`ProcessOptions::DEFAULT_REPLY_TIMEOUT`]) gives an
+    /// hangs (see [`ProcessOptions`] for how long it may take) gives an
     /// [`Error::Worker`] naming the worker (index and pid), how its process ended and the
     /// end of its stderr — for that call and every later one. Dropping the env stops the
     /// workers (killing any that do not exit within a second) and reaps them.
@@ -108,7 +115,7 @@ impl VecPixelEnv {
         Self::spawn_processes_with(def, xml_dir, options, n, command, ProcessOptions::default())
     }
 
-    /// [`VecPixelEnv::spawn_processes`] with the workers' reply timeout chosen.
+    /// [`VecPixelEnv::spawn_processes`] with the workers' timeouts chosen.
     pub fn spawn_processes_with(
         def: &'static TaskDef,
         xml_dir: &Path,

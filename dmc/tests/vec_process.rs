@@ -148,6 +148,7 @@ fn a_worker_that_hangs_without_exiting_times_out_and_is_killed() {
     let def = dmc::suite::get("cartpole_swingup").unwrap();
     let timeout = std::time::Duration::from_secs(2);
     let options = dmc::ProcessOptions {
+        start_timeout: timeout,
         reply_timeout: timeout,
     };
     let mut venv =
@@ -169,7 +170,7 @@ fn a_worker_that_hangs_without_exiting_times_out_and_is_killed() {
         e.contains("worker 0") && e.contains(&format!("pid {pid}")),
         "{e}"
     );
-    assert!(e.contains("no reply within 2.0 s"), "{e}");
+    assert!(e.contains("no reply within 2s"), "{e}");
     assert!(e.contains("killed"), "{e}");
     // It was reaped: no such process any more.
     let gone = Command::new("kill")

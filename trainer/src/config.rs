@@ -162,6 +162,11 @@ pub struct Config {
     /// runs written before it existed: threads.
     #[serde(default)]
     pub actor_processes: bool,
+    /// Seconds an actor's env process may take to answer a reset or step before it is called
+    /// hung: it is killed and the run stops with a checkpoint (building its env may take dmc's
+    /// `ProcessOptions::DEFAULT_START_TIMEOUT`). Absent in older runs: 60.
+    #[serde(default = "default_worker_timeout_seconds")]
+    pub worker_timeout_seconds: f64,
     pub device: DeviceChoice,
     pub threads: usize,
     pub precision: Precision,
@@ -169,6 +174,10 @@ pub struct Config {
     pub channels_last: bool,
     pub runs_dir: PathBuf,
     pub save_gif: bool,
+}
+
+fn default_worker_timeout_seconds() -> f64 {
+    dmc::ProcessOptions::DEFAULT_REPLY_TIMEOUT.as_secs_f64()
 }
 
 /// Why a configuration could not be built.
@@ -517,6 +526,14 @@ impl Config {
         }
         if self.actor_sync_every == 0 {
             return bad("actor_sync_every", "must be at least 1");
+        }
+        if !(self.worker_timeout_seconds > 0.0
+            && std::time::Duration::try_from_secs_f64(self.worker_timeout_seconds).is_ok())
+        {
+            return bad(
+                "worker_timeout_seconds",
+                "must be a positive number of seconds",
+            );
         }
         if self.eval_every_frames == 0 || self.checkpoint_every_frames == 0 {
             return bad(

@@ -43,8 +43,8 @@ impl<R: Read + AsRawFd> DeadlineReader<R> {
                 return Err(io::Error::new(
                     io::ErrorKind::TimedOut,
                     format!(
-                        "no reply within {:.1} s: the process is alive but hangs",
-                        self.allowed.as_secs_f64()
+                        "no reply within {:?}: the process is alive but hangs",
+                        self.allowed
                     ),
                 ));
             }
@@ -99,7 +99,7 @@ mod tests {
         let started = Instant::now();
         let err = r.read(&mut got).unwrap_err();
         assert_eq!(err.kind(), io::ErrorKind::TimedOut);
-        assert!(err.to_string().contains("no reply within 0.2 s"), "{err}");
+        assert!(err.to_string().contains("no reply within 200ms"), "{err}");
         assert!(started.elapsed() >= Duration::from_millis(200));
     }
 

@@ -52,7 +52,9 @@ pub(crate) struct Processes {
     /// Command bytes of one worker, reused.
     buf: Vec<u8>,
     obs_len: usize,
-    /// How long a worker may take to answer before it is called hung and killed.
+    /// How long a worker may take to build its env, and then to answer a command, before it
+    /// is called hung and killed.
+    start_timeout: Duration,
     reply_timeout: Duration,
 }
 
@@ -95,6 +97,7 @@ impl Processes {
             workers: Vec::with_capacity(n),
             buf: Vec::new(),
             obs_len: 0,
+            start_timeout: process_options.start_timeout,
             reply_timeout: process_options.reply_timeout,
         };
         for index in 0..n {
@@ -248,7 +251,7 @@ impl Processes {
     /// Reads the ready reply: the observation and action lengths.
     fn read_ready(&mut self, i: usize) -> io::Result<Result<(usize, usize)>> {
         let w = &mut self.workers[i];
-        w.stdout.get_mut().wait_at_most(self.reply_timeout);
+        w.stdout.get_mut().wait_at_most(self.start_timeout);
         let (r, who) = (&mut w.stdout, &w.who);
         wire::read_magic(r, wire::REPLY_MAGIC)?;
         match wire::read_u8(r)? {

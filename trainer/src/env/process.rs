@@ -54,7 +54,18 @@ impl ProcessPixelAgentEnv {
         let def = dmc::suite::get(&config.task)?;
         let options = pixel_options(config);
         let size = options.size as usize;
-        let env = dmc::VecPixelEnv::spawn_processes(def, &xml_dir(), options, 1, command)?;
+        let process_options = dmc::ProcessOptions {
+            reply_timeout: std::time::Duration::from_secs_f64(config.worker_timeout_seconds),
+            ..Default::default()
+        };
+        let env = dmc::VecPixelEnv::spawn_processes_with(
+            def,
+            &xml_dir(),
+            options,
+            1,
+            command,
+            process_options,
+        )?;
         Ok(Self {
             obs: vec![0; env.observation_len()],
             env,

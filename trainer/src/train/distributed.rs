@@ -287,6 +287,23 @@ pub fn run(s: &mut Session) -> Result<(), TrainError> {
     for h in handles {
         let _ = h.join();
     }
+    if let Err(TrainError::Actor { actor, message }) = result {
+        // An actor's env failed (a worker that crashed or hangs): the learner and the replay
+        // of whole episodes are intact, so keep them and let the run be resumed from here.
+        s.counters.global_step = shared.steps.load(Ordering::Relaxed).min(train_steps);
+        return match s.checkpoint() {
+            Ok(()) => Err(TrainError::ActorStopped {
+                actor,
+                message,
+                frame: s.frame(),
+                dir: s.dir.clone(),
+            }),
+            Err(e) => Err(TrainError::Actor {
+                actor,
+                message: format!("{message}; the checkpoint after it failed too: {e}"),
+            }),
+        };
+    }
     result?;
     handle(s, &rx, &shared)?;
     s.counters.global_step = shared.steps.load(Ordering::Relaxed).min(train_steps);

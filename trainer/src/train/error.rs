@@ -73,6 +73,23 @@ pub enum TrainError {
         /// A capacity that fits.
         suggest: u64,
     },
+    /// An actor failed during the run; the learner, its counters and (with `save_replay`) the
+    /// replay were checkpointed first, so nothing learnt is lost.
+    #[error(
+        "actor {actor}: {message}\nThe run stopped with a checkpoint at frame {frame}; once the \
+         cause is fixed, continue it with `trainer train --resume {}`",
+        dir.display()
+    )]
+    ActorStopped {
+        /// Actor index.
+        actor: usize,
+        /// Its error.
+        message: String,
+        /// The frame of the checkpoint written.
+        frame: u64,
+        /// The run directory.
+        dir: PathBuf,
+    },
     /// An actor thread failed.
     #[error("actor {actor}: {message}")]
     Actor {
