@@ -25,6 +25,7 @@ pub mod distributional;
 pub mod env;
 pub mod export;
 pub mod fsio;
+pub mod memory;
 pub mod nets;
 pub mod optim;
 pub mod plot;

@@ -28,6 +28,9 @@ enum Command {
     /// Time one full update (batch 256, pixels by default) per compute variant, optionally
     /// against PyTorch in the same run.
     BenchUpdate(cli::bench_update::BenchArgs),
+    /// Where one pixel update's time goes: its phases, each encoder layer alone, and this
+    /// CPU's matmul peaks, in one run.
+    ProfileUpdate(cli::profile_update::ProfileArgs),
     /// Overlay the evaluation curves of runs (mean ± std over each group's seeds) beside a
     /// published reference; a table of returns at chosen frames, a PNG and optionally a CSV.
     Compare(cli::compare_cmd::CompareArgs),
@@ -64,6 +67,13 @@ fn ensure_passive_openmp() {
 
 fn main() -> Result<()> {
     ensure_passive_openmp();
+    if !trainer::memory::keep_freed_memory()
+        && std::env::var_os(trainer::memory::KEEP_FREED_MEMORY_VAR).is_none()
+    {
+        eprintln!(
+            "note: glibc refused the allocator settings; updates may run slower (page faults)"
+        );
+    }
     let cli = Cli::parse();
     match cli.command {
         Command::Train(args) => cli::train_cmd::run(args)?,
@@ -72,6 +82,7 @@ fn main() -> Result<()> {
             print!("{}", config.to_toml());
         }
         Command::BenchUpdate(args) => cli::bench_update::run(args)?,
+        Command::ProfileUpdate(args) => cli::profile_update::run(args)?,
         Command::Export(args) => cli::export_cmd::run(args)?,
         Command::Compare(args) => cli::compare_cmd::run(args)?,
         Command::PrecisionCheck(args) => cli::precision_check::run(args)?,

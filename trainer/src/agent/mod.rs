@@ -19,6 +19,21 @@ use crate::nets::Critic;
 use crate::optim::{Adam, AdamStateError};
 use policy::named;
 
+/// The phases of [`Agent::update`] in order, as [`Agent::update_marked`] reports them.
+pub const UPDATE_PHASES: [&str; 11] = [
+    "encoder forward (obs, with grad)",
+    "encoder forward (next obs, no grad)",
+    "target: actor + target critic + C51 projection / TD target",
+    "critic forward + loss",
+    "backward: critic loss → critic + encoder",
+    "Adam: encoder",
+    "Adam: critic",
+    "actor forward + critic Q + actor loss",
+    "backward: actor loss → actor",
+    "Adam: actor",
+    "EMA of the target critic",
+];
+
 /// Scalar results of one update, kept as tensors so reading them (a device sync) is optional.
 #[derive(Debug)]
 pub struct UpdateStats {
@@ -185,10 +200,24 @@ impl Agent {
     /// One D3rQ (or DrQ-v2) update at exploration std `std`: critic (and encoder) step, actor
     /// step on the detached encoding with the updated critic, then the EMA of the target.
     pub fn update(&mut self, batch: &Batch, std: f64) -> Result<UpdateStats, TchError> {
+        self.update_marked(batch, std, &mut |_| {})
+    }
+
+    /// [`Agent::update`], calling `mark(phase)` as each phase ends ([`UPDATE_PHASES`], in that
+    /// order), so a profiler can time them (on CPU libtorch runs each op before returning; on
+    /// CUDA `mark` must synchronise).
+    pub fn update_marked(
+        &mut self,
+        batch: &Batch,
+        std: f64,
+        mark: &mut dyn FnMut(&'static str),
+    ) -> Result<UpdateStats, TchError> {
         let spec = *self.spec();
         let h = self.policy.encode(&batch.obs);
+        mark(UPDATE_PHASES[0]);
         let (target_mean, target) = tch::no_grad(|| {
             let h_next = self.policy.encode(&batch.next_obs);
+            mark(UPDATE_PHASES[1]);
             let mu_next = self.policy.actor.mean(&h_next);
             let a_next = noisy_action(&mu_next, &batch.target_noise, std, spec.stddev_clip);
             let out = self.target.forward(&h_next, &a_next);
@@ -209,6 +238,7 @@ impl Agent {
                 }
             }
         });
+        mark(UPDATE_PHASES[2]);
 
         let out = self.critic.forward(&h, &batch.action);
         let closs = match spec.critic {
@@ -219,6 +249,7 @@ impl Agent {
                 .mean(Kind::Float),
         };
         let q_mean = tch::no_grad(|| self.head_values(&out).mean(Kind::Float));
+        mark(UPDATE_PHASES[3]);
 
         let mut inputs: Vec<&Tensor> = Vec::new();
         if let Some(opt) = &self.encoder_opt {
@@ -227,10 +258,13 @@ impl Agent {
         let n_encoder = inputs.len();
         inputs.extend(self.critic_opt.params());
         let grads = Tensor::f_run_backward(&[&closs], &inputs, false, false)?;
+        mark(UPDATE_PHASES[4]);
         if let Some(opt) = &mut self.encoder_opt {
             opt.step(&grads[..n_encoder]);
         }
+        mark(UPDATE_PHASES[5]);
         self.critic_opt.step(&grads[n_encoder..]);
+        mark(UPDATE_PHASES[6]);
 
         // Actor: on the encoding computed before the encoder step, detached, as DrQ-v2.
         let h = h.detach();
@@ -238,11 +272,15 @@ impl Agent {
         let a = noisy_action(&mu, &batch.actor_noise, std, spec.stddev_clip);
         let q = self.head_values(&self.critic.forward(&h, &a));
         let aloss = actor_loss(&q);
+        mark(UPDATE_PHASES[7]);
         let actor_params = self.actor_opt.params();
         let grads = Tensor::f_run_backward(&[&aloss], &actor_params, false, false)?;
+        mark(UPDATE_PHASES[8]);
         self.actor_opt.step(&grads);
+        mark(UPDATE_PHASES[9]);
 
         self.soft_update_target();
+        mark(UPDATE_PHASES[10]);
         self.updates += 1;
         Ok(UpdateStats {
             critic_loss: closs.detach(),

@@ -333,3 +333,28 @@ fn encoder_equals_drqv2_normalise_then_convolve() {
     let d = max_abs(&(&ours - &reference)) / max_abs(&reference);
     assert!(d < 1e-5, "relative difference {d}");
 }
+
+#[test]
+fn a_marked_update_reports_every_phase_in_order_and_equals_the_plain_update() {
+    crate::test_threads();
+    for critic in [CriticKind::Distributional, CriticKind::Scalar] {
+        let s = spec(ObsShape::State { dim: 5 }, critic);
+        let mut plain = Agent::new(s, Device::Cpu);
+        // The same weights (libtorch's RNG is shared with tests running beside this one).
+        let mut marked = Agent::new(s, Device::Cpu);
+        let state = plain.state_tensors();
+        marked
+            .load_state(|n| state.iter().find(|(k, _)| k == n).map(|(_, t)| t))
+            .unwrap();
+        let batch = state_batch(8, 1.0, 0.9);
+        let mut seen = Vec::new();
+        let vm = marked
+            .update_marked(&batch, 0.5, &mut |p| seen.push(p))
+            .unwrap()
+            .values()
+            .unwrap();
+        let vp = plain.update(&batch, 0.5).unwrap().values().unwrap();
+        assert_eq!(seen, UPDATE_PHASES, "{critic:?}");
+        assert_eq!(vm, vp, "{critic:?}");
+    }
+}

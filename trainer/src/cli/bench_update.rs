@@ -93,7 +93,19 @@ fn random_batch(obs: ObsShape, b: i64, a: i64, device: Device) -> Batch {
     }
 }
 
-fn sync(device: Device) {
+/// A random batch as the sampler thread delivers it: NHWC already when the encoder is
+/// channels-last.
+pub(crate) fn bench_batch(spec: &AgentSpec, batch: usize, device: Device) -> Batch {
+    let mut b = random_batch(spec.obs, batch as i64, spec.action_dim, device);
+    if spec.channels_last && b.obs.dim() == 4 {
+        let nhwc = |t: &Tensor| t.permute([0, 2, 3, 1]).contiguous().permute([0, 3, 1, 2]);
+        b.obs = nhwc(&b.obs);
+        b.next_obs = nhwc(&b.next_obs);
+    }
+    b
+}
+
+pub(crate) fn sync(device: Device) {
     if let Device::Cuda(_) = device {
         tch::Cuda::synchronize(0);
     }
@@ -113,19 +125,7 @@ impl RustCase {
     fn new(name: &str, spec: AgentSpec, device: Device, batch: usize) -> Self {
         tch::manual_seed(0);
         let agent = Agent::new(spec, device);
-        // As the sampler thread delivers them: NHWC already when the encoder is channels-last.
-        let batches = (0..2)
-            .map(|_| {
-                let mut b = random_batch(spec.obs, batch as i64, spec.action_dim, device);
-                if spec.channels_last && b.obs.dim() == 4 {
-                    let nhwc =
-                        |t: &Tensor| t.permute([0, 2, 3, 1]).contiguous().permute([0, 3, 1, 2]);
-                    b.obs = nhwc(&b.obs);
-                    b.next_obs = nhwc(&b.next_obs);
-                }
-                b
-            })
-            .collect();
+        let batches = (0..2).map(|_| bench_batch(&spec, batch, device)).collect();
         Self {
             name: name.to_string(),
             agent,
@@ -230,7 +230,7 @@ impl Drop for PyTorch {
 }
 
 /// Median and the 10th / 90th percentiles.
-fn stats(ms: &[f64]) -> (f64, f64, f64) {
+pub(crate) fn stats(ms: &[f64]) -> (f64, f64, f64) {
     let mut v = ms.to_vec();
     v.sort_by(|a, b| a.total_cmp(b));
     if v.is_empty() {
@@ -297,7 +297,7 @@ fn time_sampling(
     Ok(ms)
 }
 
-fn load_average() -> String {
+pub(crate) fn load_average() -> String {
     std::fs::read_to_string("/proc/loadavg")
         .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
         .unwrap_or_else(|_| "?".into())

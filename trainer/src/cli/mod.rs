@@ -5,4 +5,5 @@ pub mod compare_cmd;
 pub mod config_args;
 pub mod export_cmd;
 pub mod precision_check;
+pub mod profile_update;
 pub mod train_cmd;

@@ -1,0 +1,339 @@
+//! `trainer profile-update`: where one D3rQ pixel update's time goes. Three tables from one run:
+//! the update's phases as the learner runs them ([`Agent::update_marked`]), each encoder conv and
+//! the critic trunk timed alone at the update's shapes (forward, and backward to input and
+//! weights), and this CPU's peaks measured with libtorch the same run (f32 and bf16 matmul), so
+//! each layer's GFLOP/s can be set against what the machine does at best.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use tch::{Device, Kind, Tensor};
+
+use trainer::agent::{Agent, AgentSpec, ObsShape, UPDATE_PHASES};
+use trainer::config::{Config, UserLayers};
+use trainer::device;
+use trainer::nets::layers::to_channels_last;
+
+use super::bench_update::{bench_batch, load_average, parse_variant, stats, sync};
+
+/// Options of the profile.
+#[derive(Debug, Args)]
+pub struct ProfileArgs {
+    /// Batch size.
+    #[arg(long, default_value_t = 256)]
+    batch: usize,
+    /// Timed updates (after the warm-up); each layer and peak is timed this many times too.
+    #[arg(long, default_value_t = 5)]
+    updates: usize,
+    /// Untimed updates first.
+    #[arg(long, default_value_t = 2)]
+    warmup: usize,
+    /// Critic kind.
+    #[arg(long, default_value = "distributional", value_parser = ["distributional", "scalar"])]
+    critic: String,
+    /// Compute variant as bench-update names them (f32, bf16, f32-cl, bf16-cl, +mlp16); default:
+    /// what the training defaults resolve to on this CPU.
+    #[arg(long)]
+    variant: Option<String>,
+    /// libtorch intra-op threads (0: libtorch's default).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Compute device.
+    #[arg(long, default_value = "auto", value_parser = ["cpu", "cuda", "auto"])]
+    device: String,
+    /// Also write every row of the three tables to this CSV.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+}
+
+/// One row of any of the tables.
+struct Row {
+    table: &'static str,
+    name: String,
+    ms: f64,
+    /// Floating-point operations of the row's work, when it is a layer or a peak.
+    gflop: Option<f64>,
+}
+
+/// Median milliseconds of `n` runs of `f` (after one untimed run).
+fn time_ms(n: usize, device: Device, mut f: impl FnMut()) -> f64 {
+    f();
+    sync(device);
+    let ms: Vec<f64> = (0..n.max(1))
+        .map(|_| {
+            let t0 = Instant::now();
+            f();
+            sync(device);
+            t0.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    stats(&ms).0
+}
+
+/// The update's phases: medians over `args.updates` updates, and the whole update.
+fn phases(spec: AgentSpec, args: &ProfileArgs, device: Device) -> Result<Vec<Row>> {
+    tch::manual_seed(0);
+    let mut agent = Agent::new(spec, device);
+    let batches = [
+        bench_batch(&spec, args.batch, device),
+        bench_batch(&spec, args.batch, device),
+    ];
+    let mut per_phase: Vec<Vec<f64>> = vec![Vec::new(); UPDATE_PHASES.len()];
+    let mut whole = Vec::new();
+    for i in 0..args.warmup + args.updates {
+        let timed = i >= args.warmup;
+        sync(device);
+        let start = Instant::now();
+        let mut last = start;
+        let mut k = 0;
+        let stats = agent.update_marked(&batches[i % 2], 0.5, &mut |_| {
+            sync(device);
+            let now = Instant::now();
+            if timed && k < per_phase.len() {
+                per_phase[k].push((now - last).as_secs_f64() * 1e3);
+            }
+            last = now;
+            k += 1;
+        })?;
+        stats.critic_loss.f_double_value(&[])?;
+        if timed {
+            whole.push(start.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    let mut rows: Vec<Row> = UPDATE_PHASES
+        .iter()
+        .zip(&per_phase)
+        .map(|(name, ms)| Row {
+            table: "phase",
+            name: name.to_string(),
+            ms: stats(ms).0,
+            gflop: None,
+        })
+        .collect();
+    rows.push(Row {
+        table: "phase",
+        name: "whole update".into(),
+        ms: stats(&whole).0,
+        gflop: None,
+    });
+    Ok(rows)
+}
+
+/// Each encoder conv and the critic trunk alone, at the update's shapes and compute kind.
+fn layers(spec: AgentSpec, args: &ProfileArgs, device: Device) -> Vec<Row> {
+    let ObsShape::Pixels {
+        channels,
+        height,
+        width,
+    } = spec.obs
+    else {
+        return Vec::new();
+    };
+    let b = args.batch as i64;
+    let kind = spec.precision.kind();
+    let layout = |t: Tensor| {
+        if spec.channels_last {
+            to_channels_last(&t)
+        } else {
+            t
+        }
+    };
+    let mut rows = Vec::new();
+    let (mut c_in, mut side) = (channels, height.min(width));
+    for (i, stride) in [2i64, 1, 1, 1].into_iter().enumerate() {
+        let out = (side - 3) / stride + 1;
+        let c_out = 32;
+        // Multiply-adds ×2 of one forward over the batch.
+        let gflop = 2.0 * (b * out * out * c_out * c_in * 9) as f64 / 1e9;
+        let x = layout(Tensor::randn([b, c_in, side, side], (kind, device)));
+        let w = layout(Tensor::randn([c_out, c_in, 3, 3], (kind, device))).set_requires_grad(true);
+        let bias = Tensor::zeros([c_out], (kind, device)).set_requires_grad(true);
+        let shape = format!("[{b}, {c_in}, {side}, {side}] → {c_out}×{out}×{out}");
+        let fwd = time_ms(args.updates, device, || {
+            let _ = tch::no_grad(|| x.conv2d(&w, Some(&bias), [stride], [0], [1], 1));
+        });
+        rows.push(Row {
+            table: "layer",
+            name: format!("conv {} forward {shape}", i + 1),
+            ms: fwd,
+            gflop: Some(gflop),
+        });
+        // The first conv's input is the observation: no gradient flows to it.
+        let x = if i == 0 { x } else { x.set_requires_grad(true) };
+        let g = layout(Tensor::randn([b, c_out, out, out], (kind, device)));
+        let inputs: Vec<&Tensor> = if i == 0 {
+            vec![&w, &bias]
+        } else {
+            vec![&x, &w, &bias]
+        };
+        let bwd = time_ms(args.updates, device, || {
+            let y = x.conv2d(&w, Some(&bias), [stride], [0], [1], 1);
+            let loss = (y * &g).sum(Kind::Float);
+            let _ = Tensor::run_backward(&[&loss], &inputs, false, false);
+        }) - fwd;
+        let what = if i == 0 { "weights" } else { "input + weights" };
+        rows.push(Row {
+            table: "layer",
+            name: format!("conv {} backward ({what}) {shape}", i + 1),
+            ms: bwd,
+            gflop: Some(if i == 0 { gflop } else { 2.0 * gflop }),
+        });
+        (c_in, side) = (c_out, out);
+    }
+    // The critic trunk Linear(repr → feature), the one large matmul.
+    let repr = 32 * side * side;
+    let feature = spec.feature_dim;
+    let mlp = spec.mlp_precision.kind();
+    let gflop = 2.0 * (b * repr * feature) as f64 / 1e9;
+    let h = Tensor::randn([b, repr], (mlp, device)).set_requires_grad(true);
+    let w = Tensor::randn([feature, repr], (mlp, device)).set_requires_grad(true);
+    let fwd = time_ms(args.updates, device, || {
+        let _ = tch::no_grad(|| h.linear::<&Tensor>(&w, None));
+    });
+    rows.push(Row {
+        table: "layer",
+        name: format!("critic trunk Linear forward [{b}, {repr}] → {feature}"),
+        ms: fwd,
+        gflop: Some(gflop),
+    });
+    let bwd = time_ms(args.updates, device, || {
+        let loss = h.linear::<&Tensor>(&w, None).sum(Kind::Float);
+        let _ = Tensor::run_backward(&[&loss], &[&h, &w], false, false);
+    }) - fwd;
+    rows.push(Row {
+        table: "layer",
+        name: format!("critic trunk Linear backward (input + weights) [{b}, {repr}] → {feature}"),
+        ms: bwd,
+        gflop: Some(2.0 * gflop),
+    });
+    rows
+}
+
+/// This machine's matmul throughput in f32 and bf16 (2048³), the yardstick for the layers.
+fn peaks(args: &ProfileArgs, device: Device) -> Vec<Row> {
+    let n = 2048i64;
+    let gflop = 2.0 * (n * n * n) as f64 / 1e9;
+    [(Kind::Float, "f32"), (Kind::BFloat16, "bf16")]
+        .into_iter()
+        .map(|(kind, name)| {
+            let a = Tensor::randn([n, n], (kind, device));
+            let b = Tensor::randn([n, n], (kind, device));
+            let ms = time_ms(args.updates, device, || {
+                let _ = a.matmul(&b);
+            });
+            Row {
+                table: "peak",
+                name: format!("matmul {name} {n}×{n}×{n}"),
+                ms,
+                gflop: Some(gflop),
+            }
+        })
+        .collect()
+}
+
+fn gflops(r: &Row) -> Option<f64> {
+    r.gflop.map(|g| g / (r.ms / 1e3))
+}
+
+/// Runs the profile and prints the tables.
+pub fn run(args: ProfileArgs) -> Result<()> {
+    let layers_cfg = UserLayers {
+        sets: vec![
+            "obs=pixels".into(),
+            format!("critic={}", args.critic),
+            format!("batch_size={}", args.batch),
+            format!("device={}", args.device),
+        ],
+        ..Default::default()
+    };
+    let mut config = Config::resolve(&layers_cfg)?;
+    if let Some(v) = &args.variant {
+        let (precision, channels_last, mlp) = parse_variant(v)?;
+        config.precision = precision;
+        config.channels_last = channels_last;
+        config.mlp_precision = mlp;
+    }
+    device::set_threads(args.threads);
+    let device = device::select_device(config.device)?;
+    let obs = ObsShape::Pixels {
+        channels: 9,
+        height: 84,
+        width: 84,
+    };
+    let spec = AgentSpec::from_config(&config, obs, 1);
+    println!(
+        "profile-update: batch {}, pixels, {} critic, encoder {:?}{}, MLPs {:?}, {device:?} ({} threads); {} updates after {} warm-up; load average before {}",
+        args.batch,
+        args.critic,
+        spec.precision,
+        if spec.channels_last { " channels-last" } else { "" },
+        spec.mlp_precision,
+        tch::get_num_threads(),
+        args.updates,
+        args.warmup,
+        load_average()
+    );
+    let mut rows = phases(spec, &args, device)?;
+    rows.extend(layers(spec, &args, device));
+    rows.extend(peaks(&args, device));
+    println!("load average after {}\n", load_average());
+
+    let whole = rows
+        .iter()
+        .find(|r| r.name == "whole update")
+        .map_or(f64::NAN, |r| r.ms);
+    println!("| phase of one update | ms (median) | share |\n|---|---|---|");
+    for r in rows.iter().filter(|r| r.table == "phase") {
+        println!(
+            "| {} | {:.1} | {:.1} % |",
+            r.name,
+            r.ms,
+            100.0 * r.ms / whole
+        );
+    }
+    let peak_f32 = rows
+        .iter()
+        .find(|r| r.table == "peak")
+        .and_then(gflops)
+        .unwrap_or(f64::NAN);
+    println!("\n| layer, alone at the update's shapes | ms (median) | GFLOP | GFLOP/s | of f32 matmul peak |\n|---|---|---|---|---|");
+    for r in rows.iter().filter(|r| r.table == "layer") {
+        let g = gflops(r).unwrap_or(f64::NAN);
+        println!(
+            "| {} | {:.1} | {:.2} | {:.0} | {:.0} % |",
+            r.name,
+            r.ms,
+            r.gflop.unwrap_or(f64::NAN),
+            g,
+            100.0 * g / peak_f32
+        );
+    }
+    println!("\n| this CPU's peak (libtorch, same run) | ms (median) | GFLOP/s |\n|---|---|---|");
+    for r in rows.iter().filter(|r| r.table == "peak") {
+        println!(
+            "| {} | {:.1} | {:.0} |",
+            r.name,
+            r.ms,
+            gflops(r).unwrap_or(f64::NAN)
+        );
+    }
+    if let Some(path) = &args.csv {
+        let mut w =
+            csv::Writer::from_path(path).with_context(|| format!("writing {}", path.display()))?;
+        w.write_record(["table", "name", "ms", "gflop", "gflop_per_s"])?;
+        for r in &rows {
+            w.write_record([
+                r.table.to_string(),
+                r.name.clone(),
+                format!("{:.3}", r.ms),
+                r.gflop.map_or(String::new(), |g| format!("{g:.4}")),
+                gflops(r).map_or(String::new(), |g| format!("{g:.1}")),
+            ])?;
+        }
+        w.flush()
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
