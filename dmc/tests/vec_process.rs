@@ -19,6 +19,16 @@ fn worker_command() -> Command {
     c
 }
 
+/// Sends `signal` (`-KILL`, `-STOP`, `-0` to probe) to `pid`; whether `kill` succeeded.
+fn kill(signal: &str, pid: u32) -> bool {
+    Command::new("kill")
+        .args([signal, &pid.to_string()])
+        .output()
+        .unwrap()
+        .status
+        .success()
+}
+
 fn spawn(n: usize, opts: PixelOptions) -> VecPixelEnv {
     let def = dmc::suite::get("cartpole_swingup").unwrap();
     VecPixelEnv::spawn_processes(def, &xml_dir(), opts, n, worker_command()).unwrap()
@@ -129,11 +139,7 @@ fn a_killed_worker_is_named_and_keeps_failing() {
     let mut venv = spawn(2, fast());
     venv.reset(&[Some(0), Some(1)]).unwrap();
     let pid = venv.worker_pids().unwrap()[1];
-    let killed = Command::new("kill")
-        .args(["-KILL", &pid.to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
+    assert!(kill("-KILL", pid));
     let e = venv.step(&[0.0, 0.0]).unwrap_err().to_string();
     assert!(e.contains("worker 1"), "{e}");
     assert!(e.contains(&format!("pid {pid}")), "{e}");
@@ -157,11 +163,7 @@ fn a_worker_that_hangs_without_exiting_times_out_and_is_killed() {
     venv.reset(&[Some(0), Some(1)]).unwrap();
     // SIGSTOP: the process is alive, holds its pipes open, and never answers.
     let pid = venv.worker_pids().unwrap()[0];
-    let stopped = Command::new("kill")
-        .args(["-STOP", &pid.to_string()])
-        .status()
-        .unwrap();
-    assert!(stopped.success());
+    assert!(kill("-STOP", pid));
     let start = std::time::Instant::now();
     let e = venv.step(&[0.0, 0.0]).unwrap_err().to_string();
     let waited = start.elapsed();
@@ -173,11 +175,7 @@ fn a_worker_that_hangs_without_exiting_times_out_and_is_killed() {
     assert!(e.contains("no reply within 2s"), "{e}");
     assert!(e.contains("killed"), "{e}");
     // It was reaped: no such process any more.
-    let gone = Command::new("kill")
-        .args(["-0", &pid.to_string()])
-        .output()
-        .unwrap();
-    assert!(!gone.status.success(), "worker {pid} still exists");
+    assert!(!kill("-0", pid), "worker {pid} still exists");
     assert_eq!(venv.reset(&[None, None]).unwrap_err().to_string(), e);
 
     // Hanging before the env is built: the wait for its ready reply is bounded too.

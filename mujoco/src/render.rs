@@ -182,6 +182,7 @@ impl Renderer {
             )));
         }
         check_side("frame", options.width, options.height)?;
+        // Before the cast to MuJoCo's i32 below, which would wrap sides above i32::MAX.
         if let Some((w, h)) = options.offscreen {
             check_side("offscreen buffer", w, h)?;
         }

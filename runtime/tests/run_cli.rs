@@ -1,6 +1,8 @@
 //! `runtime run` end to end: a foreign DrQ-v2 actor driving a simulated DMC task.
 #![cfg(feature = "sim")]
 
+mod common;
+
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -50,12 +52,7 @@ fn a_pixel_policy_runs_a_full_episode_and_reports_every_stage() {
     assert_eq!(report["episodes"].as_array().unwrap().len(), 1);
     // 1000 control steps at action repeat 2 (the default for files without metadata).
     assert_eq!(report["ticks"], 500);
-    let stages: Vec<&str> = report["stages"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|s| s["name"].as_str().unwrap())
-        .collect();
+    let stages = common::stage_names(&report);
     assert_eq!(
         stages,
         [

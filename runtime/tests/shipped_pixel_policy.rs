@@ -4,6 +4,8 @@
 //! it (`/255 − 0.5`) — it must balance the cartpole on seeds 0–2, far above random actions.
 #![cfg(feature = "sim")]
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -74,12 +76,7 @@ fn shipped_pixel_policy_balances_from_pixels_far_above_random() {
         assert_eq!(report["task"], "cartpole_balance");
         // 1000 control steps at action repeat 2, every one a rendered, stacked, inferred tick.
         assert_eq!(report["ticks"], 500);
-        let stages: Vec<&str> = report["stages"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|s| s["name"].as_str().unwrap())
-            .collect();
+        let stages = common::stage_names(&report);
         assert_eq!(stages[..3], ["render", "stack/convert", "infer"]);
         learned.push(report["episodes"][0].as_f64().unwrap());
     }

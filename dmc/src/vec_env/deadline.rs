@@ -2,13 +2,12 @@
 //! stuck in the GL driver) becomes a timeout error instead of a read that never returns.
 
 use std::io::{self, Read};
-use std::os::fd::{AsRawFd, RawFd};
+use std::os::fd::AsRawFd;
 use std::time::{Duration, Instant};
 
 /// Reads from `inner`, waiting at most until the deadline for bytes to arrive.
 pub(crate) struct DeadlineReader<R> {
     inner: R,
-    fd: RawFd,
     deadline: Option<Instant>,
     /// How long the current deadline allowed, for the error message.
     allowed: Duration,
@@ -17,10 +16,8 @@ pub(crate) struct DeadlineReader<R> {
 impl<R: Read + AsRawFd> DeadlineReader<R> {
     /// A reader without a deadline (set one with [`DeadlineReader::wait_at_most`]).
     pub fn new(inner: R) -> Self {
-        let fd = inner.as_raw_fd();
         DeadlineReader {
             inner,
-            fd,
             deadline: None,
             allowed: Duration::ZERO,
         }
@@ -49,7 +46,7 @@ impl<R: Read + AsRawFd> DeadlineReader<R> {
                 ));
             }
             let mut pfd = libc::pollfd {
-                fd: self.fd,
+                fd: self.inner.as_raw_fd(),
                 events: libc::POLLIN,
                 revents: 0,
             };

@@ -92,3 +92,13 @@ pub fn references() -> Vec<Reference> {
 }
 
 pub mod onnx;
+
+/// The stage names of a `runtime run --json` report, in table order.
+pub fn stage_names(report: &serde_json::Value) -> Vec<&str> {
+    report["stages"]
+        .as_array()
+        .expect("a report has stages")
+        .iter()
+        .map(|s| s["name"].as_str().expect("a stage has a name"))
+        .collect()
+}
