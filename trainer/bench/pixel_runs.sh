@@ -28,6 +28,11 @@ dirs=()
 for critic in $critics; do
   for seed in $seeds; do
     marker="$runs/.${task}_${critic}_s$seed"
+    # A marker names the run to resume; one whose run stopped before its first checkpoint
+    # has nothing to resume, so that run starts again.
+    if [ -f "$marker" ] && [ ! -f "$(cat "$marker")/checkpoint.d3rq" ]; then
+      rm -f "$marker"
+    fi
     if [ -f "$marker" ]; then
       args=(train --resume "$(cat "$marker")" --frames "$frames")
     else
@@ -35,16 +40,36 @@ for critic in $critics; do
       # the same as with 1e6), and keep each saved replay to ~2 GB.
       args=(train --task "$task" --critic "$critic" --seed "$seed" --frames "$frames"
             --device "$device" --runs-dir "$runs/$critic" --save-replay --no-progress
-            --set checkpoint_every_frames=10000 --set replay_capacity=100000)
+            --set checkpoint_every_frames=5000 --set replay_capacity=100000)
     fi
     log="$runs/.${task}_${critic}_s$seed.log"
+    seen=0
+    [ -f "$log" ] && seen=$(wc -l <"$log")
     if [ "$minutes" -gt 0 ]; then
-      timeout -s KILL "${minutes}m" "$trainer" "${args[@]}" >>"$log" 2>&1 || true
+      timeout -s KILL "${minutes}m" "$trainer" "${args[@]}" >>"$log" 2>&1 &
     else
-      "$trainer" "${args[@]}" >>"$log" 2>&1
+      "$trainer" "${args[@]}" >>"$log" 2>&1 &
+    fi
+    pid=$!
+    # The marker is written as soon as the run directory exists (the trainer's first line,
+    # `run DIR`), so a run interrupted by anything (session end, reboot) can be resumed.
+    while [ ! -f "$marker" ] && kill -0 "$pid" 2>/dev/null; do
+      dir=$(tail -n +"$((seen + 1))" "$log" | sed -n 's/^run //p' | tail -1)
+      [ -n "$dir" ] && [ -d "$dir" ] && echo "$dir" >"$marker"
+      sleep 1
+    done
+    status=0
+    wait "$pid" || status=$?
+    # SIGKILL from the segment timeout is expected; any other failure stops the script.
+    if [ "$minutes" -gt 0 ]; then
+      [ "$status" -eq 0 ] || [ "$status" -eq 137 ] || [ "$status" -eq 124 ] || exit "$status"
+    else
+      [ "$status" -eq 0 ] || exit "$status"
     fi
     if [ ! -f "$marker" ]; then
-      ls -d "$runs/$critic/$task"/*_s"$seed" | tail -1 >"$marker"
+      dir=$(tail -n +"$((seen + 1))" "$log" | sed -n 's/^run //p' | tail -1)
+      [ -n "$dir" ] && [ -d "$dir" ] || { echo "no run directory in $log" >&2; exit 1; }
+      echo "$dir" >"$marker"
     fi
     cat "$marker"
     dirs+=("$(cat "$marker")")
