@@ -7,6 +7,7 @@
 //! * [`schedule`]: fixed-rate scheduling by absolute deadline.
 //! * [`stats`]: per-stage latency percentiles, as a table or JSON.
 //! * [`ffi`]: the C ABI (`include/d3rq_runtime.h`).
+//! * [`onnx_proto`]: building ONNX graphs (what the trainer exports with).
 //!
 //! No libtorch: the only inference dependency is tract-onnx (parsing, and the fallback
 //! engine for graphs the native engine does not cover).
@@ -17,6 +18,7 @@ pub mod engine;
 mod error;
 pub mod ffi;
 pub mod model_file;
+pub mod onnx_proto;
 mod policy;
 pub mod schedule;
 pub mod stats;

@@ -49,7 +49,7 @@ fn truncated_empty_and_non_onnx_files_are_refused() {
 fn an_unsupported_operator_is_named() {
     let dir = scratch("unsupported");
     let m = model(
-        vec![node("FancyActivation", &["obs"], &["action"])],
+        vec![node("FancyActivation", &["obs"], &["action"], vec![])],
         vec![],
         value_info(
             "obs",

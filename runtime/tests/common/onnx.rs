@@ -3,65 +3,13 @@
 
 use prost::Message;
 use runtime::contract::{self, PolicyMetadata};
+use runtime::onnx_proto;
+pub use runtime::onnx_proto::{attr_int, f32_tensor, node, value_info_symbolic as value_info};
 use std::path::{Path, PathBuf};
 use tract_onnx::pb;
 use tract_onnx::pb::tensor_proto::DataType;
 
-pub fn value_info(name: &str, dt: DataType, dims: &[Option<i64>]) -> pb::ValueInfoProto {
-    use pb::tensor_shape_proto::{dimension::Value, Dimension};
-    pb::ValueInfoProto {
-        name: name.into(),
-        r#type: Some(pb::TypeProto {
-            denotation: String::new(),
-            value: Some(pb::type_proto::Value::TensorType(pb::type_proto::Tensor {
-                elem_type: dt as i32,
-                shape: Some(pb::TensorShapeProto {
-                    dim: dims
-                        .iter()
-                        .map(|d| Dimension {
-                            denotation: String::new(),
-                            value: Some(match d {
-                                Some(v) => Value::DimValue(*v),
-                                None => Value::DimParam("N".into()),
-                            }),
-                        })
-                        .collect(),
-                }),
-            })),
-        }),
-        doc_string: String::new(),
-    }
-}
-
-pub fn tensor(name: &str, dims: &[i64], values: &[f32]) -> pb::TensorProto {
-    pb::TensorProto {
-        name: name.into(),
-        dims: dims.to_vec(),
-        data_type: DataType::Float as i32,
-        float_data: values.to_vec(),
-        ..Default::default()
-    }
-}
-
-pub fn node(op: &str, inputs: &[&str], outputs: &[&str]) -> pb::NodeProto {
-    pb::NodeProto {
-        op_type: op.into(),
-        name: format!("{op}_{}", outputs[0]),
-        input: inputs.iter().map(|s| s.to_string()).collect(),
-        output: outputs.iter().map(|s| s.to_string()).collect(),
-        ..Default::default()
-    }
-}
-
-pub fn attr_int(name: &str, v: i64) -> pb::AttributeProto {
-    pb::AttributeProto {
-        name: name.into(),
-        r#type: pb::attribute_proto::AttributeType::Int as i32,
-        i: v,
-        ..Default::default()
-    }
-}
-
+/// A model under the contract's opset, with `metadata` as its properties.
 pub fn model(
     nodes: Vec<pb::NodeProto>,
     initializers: Vec<pb::TensorProto>,
@@ -69,31 +17,17 @@ pub fn model(
     output: pb::ValueInfoProto,
     metadata: Option<&PolicyMetadata>,
 ) -> pb::ModelProto {
-    pb::ModelProto {
-        ir_version: contract::IR_VERSION,
-        opset_import: vec![pb::OperatorSetIdProto {
-            domain: String::new(),
-            version: contract::OPSET,
-        }],
-        producer_name: "d3rq-tests".into(),
-        graph: Some(pb::GraphProto {
-            name: "policy".into(),
-            node: nodes,
-            initializer: initializers,
-            input: vec![input],
-            output: vec![output],
-            ..Default::default()
-        }),
-        metadata_props: metadata
-            .map(|m| {
-                m.to_properties()
-                    .into_iter()
-                    .map(|(key, value)| pb::StringStringEntryProto { key, value })
-                    .collect()
-            })
-            .unwrap_or_default(),
-        ..Default::default()
-    }
+    let mut m = onnx_proto::model(contract::OPSET, nodes, initializers, input, output);
+    m.producer_name = "d3rq-tests".into();
+    m.metadata_props = metadata
+        .map(|m| {
+            m.to_properties()
+                .into_iter()
+                .map(|(key, value)| pb::StringStringEntryProto { key, value })
+                .collect()
+        })
+        .unwrap_or_default();
+    m
 }
 
 pub fn state_metadata(task: &str, s: usize, a: usize) -> PolicyMetadata {
@@ -131,21 +65,21 @@ pub fn linear_policy(
     declared_s: usize,
     tanh: bool,
 ) -> pb::ModelProto {
-    let mut gemm = node(
+    let gemm = node(
         "Gemm",
         &["obs", "W", "B"],
         &[if tanh { "pre" } else { contract::OUTPUT_NAME }],
+        vec![attr_int("transB", 1)],
     );
-    gemm.attribute.push(attr_int("transB", 1));
     let mut nodes = vec![gemm];
     if tanh {
-        nodes.push(node("Tanh", &["pre"], &[contract::OUTPUT_NAME]));
+        nodes.push(node("Tanh", &["pre"], &[contract::OUTPUT_NAME], vec![]));
     }
     model(
         nodes,
         vec![
-            tensor("W", &[a as i64, s as i64], &vec![w; a * s]),
-            tensor("B", &[a as i64], &vec![0.1; a]),
+            f32_tensor("W", &[a as i64, s as i64], vec![w; a * s]),
+            f32_tensor("B", &[a as i64], vec![0.1; a]),
         ],
         value_info(
             contract::INPUT_NAME,

@@ -3,6 +3,7 @@
 //! metadata properties).
 
 use runtime::contract::{self, PolicyMetadata};
+use runtime::onnx_proto;
 use tract_onnx::pb;
 
 /// Nodes and initializers added so far. Every node has one output, named like the node, so a
@@ -53,32 +54,27 @@ impl GraphBuilder {
         output: pb::ValueInfoProto,
         metadata: &PolicyMetadata,
     ) -> pb::ModelProto {
-        pb::ModelProto {
-            ir_version: contract::IR_VERSION,
-            opset_import: vec![pb::OperatorSetIdProto {
-                domain: String::new(),
-                version: contract::OPSET,
-            }],
-            producer_name: "d3rq-trainer".into(),
-            producer_version: contract::PROJECT_VERSION.into(),
-            doc_string: format!(
-                "d3rq policy for {} ({} observations): encoder + actor mean, tanh-squashed",
-                metadata.task, metadata.obs_kind
-            ),
-            graph: Some(pb::GraphProto {
-                name: "d3rq_policy".into(),
-                node: self.nodes,
-                initializer: self.initializers,
-                input: vec![input],
-                output: vec![output],
-                ..Default::default()
-            }),
-            metadata_props: metadata
-                .to_properties()
-                .into_iter()
-                .map(|(key, value)| pb::StringStringEntryProto { key, value })
-                .collect(),
-            ..Default::default()
+        let mut model = onnx_proto::model(
+            contract::OPSET,
+            self.nodes,
+            self.initializers,
+            input,
+            output,
+        );
+        model.producer_name = "d3rq-trainer".into();
+        model.producer_version = contract::PROJECT_VERSION.into();
+        model.doc_string = format!(
+            "d3rq policy for {} ({} observations): encoder + actor mean, tanh-squashed",
+            metadata.task, metadata.obs_kind
+        );
+        if let Some(graph) = model.graph.as_mut() {
+            graph.name = "d3rq_policy".into();
         }
+        model.metadata_props = metadata
+            .to_properties()
+            .into_iter()
+            .map(|(key, value)| pb::StringStringEntryProto { key, value })
+            .collect();
+        model
     }
 }

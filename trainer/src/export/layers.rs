@@ -7,9 +7,9 @@ use tract_onnx::pb::tensor_proto::DataType;
 
 use super::error::ExportError;
 use super::graph::GraphBuilder;
-use super::proto::{attr_float, attr_int, attr_ints, f32_tensor};
 use super::weights::initializer;
 use crate::nets::layers::{Conv3x3, LayerNorm, Linear};
+use runtime::onnx_proto::{attr_float, attr_int, attr_ints, f32_tensor};
 
 /// LayerNorm's ε in the trainer's networks (`nets::layers::LayerNorm::forward`, PyTorch's
 /// default).

@@ -7,8 +7,8 @@
 //! [-1, 1] (the actor's tanh mean). Every file is loaded back through the runtime and
 //! compared with libtorch's forward before it is renamed into place.
 //!
-//! Rooms: [`proto`] (protobuf values), [`graph`] (node list → model), [`layers`] (one function
-//! per exported layer), [`weights`] (tensor → initializer), [`policy_graph`] (the policy's
+//! Rooms: [`graph`] (node list → model), [`layers`] (one function
+//! per exported layer, with [`runtime::onnx_proto`]'s protobuf values), [`weights`] (tensor → initializer), [`policy_graph`] (the policy's
 //! forward pass as a graph), [`check`] (runtime vs libtorch), [`write`] (staged, checked,
 //! atomic write), [`from_run`] (checkpoint and run directory → policy and metadata).
 
@@ -18,7 +18,6 @@ pub mod from_run;
 pub mod graph;
 pub mod layers;
 pub mod policy_graph;
-pub mod proto;
 pub mod weights;
 pub mod write;
 

@@ -8,9 +8,9 @@ use tract_onnx::pb::tensor_proto::DataType;
 use super::error::ExportError;
 use super::graph::GraphBuilder;
 use super::layers::{conv_relu, flatten, layer_norm, linear, normalize_pixels, relu, tanh, Value};
-use super::proto::value_info;
 use crate::agent::{ObsShape, Policy};
 use crate::nets::{Actor, Encoder};
+use runtime::onnx_proto::value_info;
 
 /// Builds the ONNX model of `policy` (encoder, when it has one, then the actor's mean) with
 /// `metadata` as its properties. The metadata must agree with the network.

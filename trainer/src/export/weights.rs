@@ -4,7 +4,7 @@ use tch::{Device, Kind, Tensor};
 use tract_onnx::pb;
 
 use super::error::ExportError;
-use super::proto::f32_tensor;
+use runtime::onnx_proto::f32_tensor;
 
 /// The tensor `t` as the initializer `name`, checked to have `dims` and only finite values
 /// (a diverged run's NaN weights would otherwise export into a policy that fails every call).
