@@ -4,7 +4,7 @@ use crate::contract::{ElemType, ObsKind, PolicyMetadata};
 use crate::engine::buffers::Buffers;
 use crate::engine::compile;
 use crate::engine::program::InputSlot;
-use crate::engine::{EngineKind, Program, TractEngine};
+use crate::engine::{outputs_agree, probe_observation, EngineKind, Program, TractEngine};
 use crate::error::{Result, RuntimeError};
 use crate::model_file::{self, format_dims, ModelFile};
 use std::path::{Path, PathBuf};
@@ -85,6 +85,9 @@ pub struct PolicyInfo {
     pub engine: EngineKind,
     /// Why the native engine was not used, when it was not.
     pub native_unavailable: Option<String>,
+    /// Why tract runs the graph unoptimised, when it runs it so (its optimiser changed the
+    /// results on a test observation).
+    pub tract_unoptimised: Option<String>,
 }
 
 impl PolicyInfo {
@@ -464,6 +467,10 @@ impl PolicyModel {
             Ok(prog) => (EngineKind::Native, None, Some(prog)),
             Err(why) => (EngineKind::Tract, Some(why), None),
         };
+        let tract_unoptimised = match (&tract, engine) {
+            (Some(t), EngineKind::Tract) => t.unoptimised().map(str::to_string),
+            _ => None,
+        };
         let model = Arc::new(PolicyModel {
             info: PolicyInfo {
                 path: p(),
@@ -477,6 +484,7 @@ impl PolicyModel {
                 metadata: file.metadata.clone(),
                 engine,
                 native_unavailable,
+                tract_unoptimised,
             },
             native,
             tract: if engine == EngineKind::Tract || opts.verify {
@@ -549,37 +557,15 @@ impl PolicyModel {
 
     /// Runs a deterministic pseudo-random observation through both engines.
     fn verify_against_tract(self: &Arc<Self>) -> Result<()> {
-        let n = self.info.obs_len();
-        let mut seed = 0x9E37_79B9_7F4A_7C15u64;
-        let mut next = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
+        let (bytes, floats) = probe_observation(self.info.input_type, self.info.obs_len());
+        let obs = match self.info.input_type {
+            ElemType::U8 => Obs::U8(&bytes),
+            ElemType::F32 => Obs::F32(&floats),
         };
-        let (native, reference) = match self.info.input_type {
-            ElemType::U8 => {
-                let obs: Vec<u8> = (0..n).map(|_| (next() >> 56) as u8).collect();
-                (
-                    self.policy()?.act_unchecked(Obs::U8(&obs))?.to_vec(),
-                    self.tract_policy_act(Obs::U8(&obs))?,
-                )
-            }
-            ElemType::F32 => {
-                let obs: Vec<f32> = (0..n)
-                    .map(|_| (next() >> 40) as f32 / (1u64 << 23) as f32 - 1.0)
-                    .collect();
-                (
-                    self.policy()?.act_unchecked(Obs::F32(&obs))?.to_vec(),
-                    self.tract_policy_act(Obs::F32(&obs))?,
-                )
-            }
-        };
+        let native = self.policy()?.act_unchecked(obs)?.to_vec();
+        let reference = self.tract_policy_act(obs)?;
         // Agreement includes agreeing on non-finite values (a NaN model is refused at act).
-        let agree = native.len() == reference.len()
-            && native.iter().zip(&reference).all(|(a, b)| {
-                (a.is_nan() && b.is_nan()) || a == b || (a - b).abs() <= 1e-4 * b.abs().max(1.0)
-            });
+        let agree = outputs_agree(&native, &reference);
         if !agree {
             return Err(RuntimeError::Prepare {
                 path: self.info.path.clone(),

@@ -76,6 +76,9 @@ impl ModelArgs {
                 );
             }
         }
+        if let Some(why) = &policy.info().tract_unoptimised {
+            eprintln!("note: {why}");
+        }
         Ok(policy)
     }
 }

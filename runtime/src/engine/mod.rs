@@ -37,16 +37,52 @@ impl std::fmt::Display for EngineKind {
     }
 }
 
-/// A tract plan optimised for the fixed input shape.
+/// A test observation for a model's input: deterministic pseudo-random bytes, or floats in
+/// [-1, 1), of `len` elements. Used to check one engine against another at load.
+pub fn probe_observation(input_type: ElemType, len: usize) -> (Vec<u8>, Vec<f32>) {
+    let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+    let mut next = || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        seed
+    };
+    match input_type {
+        ElemType::U8 => ((0..len).map(|_| (next() >> 56) as u8).collect(), Vec::new()),
+        ElemType::F32 => (
+            Vec::new(),
+            (0..len)
+                .map(|_| (next() >> 40) as f32 / (1u64 << 23) as f32 - 1.0)
+                .collect(),
+        ),
+    }
+}
+
+/// Whether two engines' outputs agree: equal, within 1e-4 (relative above 1), or both NaN.
+pub fn outputs_agree(a: &[f32], b: &[f32]) -> bool {
+    a.len() == b.len()
+        && a.iter().zip(b).all(|(x, y)| {
+            (x.is_nan() && y.is_nan()) || x == y || (x - y).abs() <= 1e-4 * y.abs().max(1.0)
+        })
+}
+
+/// A tract plan for the fixed input shape: optimised, unless tract's optimiser changed what
+/// the graph computes.
 #[derive(Debug, Clone)]
 pub struct TractEngine {
     plan: Arc<TypedSimplePlan>,
     input_shape: Vec<usize>,
     input_type: ElemType,
+    unoptimised: Option<String>,
 }
 
 impl TractEngine {
-    /// Types and optimises `model` for one input of `input_shape`.
+    /// Types and optimises `model` for one input of `input_shape`. The optimised plan is run
+    /// once against the typed model as written on a [`probe_observation`]: tract's
+    /// optimiser has been seen to change results (tract-onnx 0.23.10 fuses `k − Conv(x)`
+    /// into the convolution as `Conv(x) + k`, and `k / Conv(x)` as ∞). Where they disagree
+    /// the typed model runs instead (slower, as written) and [`TractEngine::unoptimised`]
+    /// says why.
     pub fn new(
         model: InferenceModel,
         input_type: ElemType,
@@ -56,16 +92,40 @@ impl TractEngine {
             ElemType::U8 => u8::datum_type(),
             ElemType::F32 => f32::datum_type(),
         };
-        let model = model
+        let typed = model
             .with_input_fact(0, InferenceFact::dt_shape(dt, input_shape))?
-            .into_typed()?
-            .into_optimized()?;
-        let plan = SimplePlan::new(model)?;
-        Ok(TractEngine {
-            plan,
+            .into_typed()?;
+        let optimised = SimplePlan::new(typed.clone().into_optimized()?)?;
+        let as_written = SimplePlan::new(typed)?;
+        let mut engine = TractEngine {
+            plan: optimised,
             input_shape: input_shape.to_vec(),
             input_type,
-        })
+            unoptimised: None,
+        };
+        let (bytes, floats) = probe_observation(input_type, input_shape.iter().product());
+        let probe = match input_type {
+            ElemType::U8 => Tensor::from_shape(input_shape, &bytes)?,
+            ElemType::F32 => Tensor::from_shape(input_shape, &floats)?,
+        };
+        let (mut fast, mut reference) = (Vec::new(), Vec::new());
+        engine.run(&mut engine.state()?, probe.clone(), &mut fast)?;
+        engine.run(&mut SimpleState::new(&as_written)?, probe, &mut reference)?;
+        if !outputs_agree(&fast, &reference) {
+            engine.unoptimised = Some(format!(
+                "tract's optimised plan disagrees with the graph as written on a test \
+                 observation (optimised {:?}, as written {:?}): running it unoptimised",
+                &fast[..fast.len().min(4)],
+                &reference[..reference.len().min(4)]
+            ));
+            engine.plan = as_written;
+        }
+        Ok(engine)
+    }
+
+    /// Why the plan runs unoptimised, when it does.
+    pub fn unoptimised(&self) -> Option<&str> {
+        self.unoptimised.as_deref()
     }
 
     /// A fresh state for one thread.

@@ -4,6 +4,7 @@ use super::buffers::{BufId, Buffers};
 use super::kernels::conv::PackedConv;
 use super::kernels::dense::PackedDense;
 use super::kernels::elementwise::{self as ew, Binary, ConstOperand, Grid, Unary};
+use super::kernels::pool::Pool;
 
 /// One step of a program. Every step reads and writes buffers of fixed size; none allocates.
 #[derive(Debug, Clone)]
@@ -89,6 +90,15 @@ pub enum Step {
         dst: BufId,
         /// Weights and shape.
         dense: Box<PackedDense>,
+    },
+    /// Max or average pooling (channels-last output).
+    Pool {
+        /// Input.
+        src: BufId,
+        /// Output (distinct from `src`).
+        dst: BufId,
+        /// Kind and shape.
+        pool: Box<Pool>,
     },
     /// Layer normalisation over contiguous rows.
     LayerNorm {
@@ -237,6 +247,10 @@ fn run_step(step: &Step, bufs: &mut Buffers, bytes: &[u8]) {
         Step::Dense { src, dst, dense } => {
             let (s, d) = bufs.src_dst(*src, *dst);
             dense.run(s, d);
+        }
+        Step::Pool { src, dst, pool } => {
+            let (s, d) = bufs.src_dst(*src, *dst);
+            pool.run(s, d);
         }
         Step::LayerNorm {
             src,

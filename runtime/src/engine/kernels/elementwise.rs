@@ -20,6 +20,10 @@ pub enum Unary {
     Abs,
     /// `exp(x)`.
     Exp,
+    /// `x` if positive else `alpha·(exp(x) − 1)`.
+    Elu(f32),
+    /// `ln(exp(x) + 1)`, as ONNX defines it (infinite where `exp(x)` is).
+    Softplus,
 }
 
 impl Unary {
@@ -41,6 +45,14 @@ impl Unary {
             Unary::Neg => -x,
             Unary::Abs => x.abs(),
             Unary::Exp => x.exp(),
+            Unary::Elu(a) => {
+                if x > 0.0 {
+                    x
+                } else {
+                    a * x.exp_m1()
+                }
+            }
+            Unary::Softplus => x.exp().ln_1p(),
         }
     }
 }
@@ -254,6 +266,10 @@ mod tests {
     fn unary_ops_follow_their_definitions() {
         assert_eq!(Unary::Relu.eval(-2.0), 0.0);
         assert_eq!(Unary::LeakyRelu(0.1).eval(-2.0), -0.2);
+        assert_eq!(Unary::Elu(2.0).eval(3.0), 3.0);
+        assert!((Unary::Elu(2.0).eval(-1.0) - 2.0 * ((-1.0f32).exp() - 1.0)).abs() < 1e-7);
+        assert!((Unary::Softplus.eval(0.0) - 2.0f32.ln()).abs() < 1e-7);
+        assert_eq!(Unary::Softplus.eval(100.0), f32::INFINITY);
         assert_eq!(Unary::Clip(-1.0, 1.0).eval(3.0), 1.0);
         assert!((Unary::Sigmoid.eval(0.0) - 0.5).abs() < 1e-7);
         assert!((Unary::Tanh.eval(0.5) - 0.5f32.tanh()).abs() == 0.0);

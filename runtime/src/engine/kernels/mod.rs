@@ -1,11 +1,12 @@
-//! Compute kernels: convolution, dense, element-wise, layer normalisation.
+//! Compute kernels: convolution, dense, element-wise, layer normalisation, pooling.
 //!
-//! Each kernel has a portable path and, on x86-64 with AVX-512F (detected once at run
+//! Convolution and dense layers have a portable path and, on x86-64 with AVX-512F (detected once at run
 //! time), a vectorised one; both are tested against plain reference loops.
 
 pub mod conv;
 pub mod dense;
 pub mod elementwise;
+pub mod pool;
 
 pub use elementwise::Activation;
 
