@@ -16,6 +16,8 @@
 
 mod attrs;
 mod compiler;
+#[cfg(test)]
+mod conformance;
 mod constants;
 mod conv;
 mod dense;

@@ -91,27 +91,32 @@ impl Compiler {
         Ok(())
     }
 
+    /// `LayerNormalization` over the axes from `axis` on: with the value row-major these are
+    /// contiguous rows, normalised one by one.
     pub(super) fn layer_norm(&mut self, n: &pb::NodeProto, out: &str) -> R<()> {
         let x = input(n, 0)?;
         let dims = self.dims(x)?;
+        let rank = dims.len() as i64;
         let mut axis = attr_i(n, "axis").unwrap_or(-1);
         if axis < 0 {
-            axis += dims.len() as i64;
+            axis += rank;
         }
-        if axis != dims.len() as i64 - 1 {
-            return unsupported("LayerNormalization over more than the last axis");
+        if !(0..rank).contains(&axis) {
+            return unsupported(format!(
+                "LayerNormalization axis {axis} of a rank-{rank} value"
+            ));
         }
         if attr_i(n, "stash_type").unwrap_or(1) != 1 {
             return unsupported("LayerNormalization stash_type");
         }
-        let cols = dims[dims.len() - 1];
+        let cols = numel(&dims[axis as usize..]);
         let param = |i: usize| -> R<Option<Vec<f32>>> {
             match n.input.get(i).filter(|s| !s.is_empty()) {
                 None => Ok(None),
                 Some(s) => match self.konst(s)? {
                     Some(k) if k.f32s.len() == cols => Ok(Some(k.f32s.to_vec())),
                     _ => unsupported(
-                        "LayerNormalization scale and bias must be constants of the last axis",
+                        "LayerNormalization scale and bias must be constants of the normalised shape",
                     ),
                 },
             }
