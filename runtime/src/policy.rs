@@ -3,6 +3,7 @@
 use crate::contract::{ElemType, ObsKind, PolicyMetadata};
 use crate::engine::buffers::Buffers;
 use crate::engine::compile;
+use crate::engine::kernels::{self, Isa};
 use crate::engine::program::InputSlot;
 use crate::engine::{outputs_agree, probe_observation, EngineKind, Program, TractEngine};
 use crate::error::{Result, RuntimeError};
@@ -85,6 +86,8 @@ pub struct PolicyInfo {
     pub engine: EngineKind,
     /// Why the native engine was not used, when it was not.
     pub native_unavailable: Option<String>,
+    /// The native engine's kernel path (when it runs the policy).
+    pub kernels: Option<Isa>,
     /// Why tract runs the graph unoptimised, when it runs it so (its optimiser changed the
     /// results on a test observation).
     pub tract_unoptimised: Option<String>,
@@ -386,8 +389,17 @@ impl PolicyModel {
 
         let graph = file.proto.graph.as_ref().expect("checked by ModelFile");
         let dir = path.parent().and_then(|d| d.to_str());
+        let isa = kernels::selected_isa()
+            .map_err(|reason| RuntimeError::Prepare { path: p(), reason })?;
         let native = match opts.engine {
             EngineChoice::Tract => Err("tract engine requested".to_string()),
+            // Measured on the DrQ-v2 actor (runtime/README, "Kernel paths"): the portable
+            // kernels are several times slower than tract, so `auto` does not pick them.
+            EngineChoice::Auto if isa == Isa::Portable => Err(format!(
+                "the native engine's portable kernels are slower than tract (this CPU has \
+                 neither AVX-512 nor AVX2+FMA, or D3RQ_RUNTIME_ISA={})",
+                isa.name()
+            )),
             _ => compile::compile(
                 graph,
                 dir,
@@ -484,6 +496,7 @@ impl PolicyModel {
                 metadata: file.metadata.clone(),
                 engine,
                 native_unavailable,
+                kernels: (engine == EngineKind::Native).then_some(isa),
                 tract_unoptimised,
             },
             native,

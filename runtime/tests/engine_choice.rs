@@ -54,20 +54,25 @@ fn auto_falls_back_to_tract_and_says_why() {
     let want = (2.5f32).sin().tanh();
     assert!(action.iter().all(|a| (a - want).abs() < 1e-6), "{action:?}");
 
-    // A covered operator in a form the native engine declines: a norm over the batch axis.
-    let m = policy_with(
-        node(
-            "LayerNormalization",
-            &["g", "scale"],
-            &["h"],
-            vec![attr_int("axis", 0)],
-        ),
-        vec![f32_tensor("scale", &[1, 2], vec![1.0; 2])],
-    );
-    let p = load(&m, "layernorm-axis0.onnx", EngineChoice::Auto).unwrap();
+    // A covered operator in a form the native engine declines: broadcasting between two
+    // computed tensors ([1, 2] + [2]).
+    let mut m = policy_with(node("Add", &["g", "t"], &["h"], vec![]), vec![]);
+    let graph = m.graph.as_mut().unwrap();
+    graph
+        .node
+        .insert(1, node("Reshape", &["g", "shape"], &["t"], vec![]));
+    graph
+        .initializer
+        .push(runtime::onnx_proto::i64_tensor("shape", &[1], vec![2]));
+    let mut p = load(&m, "broadcast.onnx", EngineChoice::Auto).unwrap();
     assert_eq!(p.info().engine, EngineKind::Tract);
     let why = p.info().native_unavailable.clone().unwrap();
-    assert!(why.contains("LayerNormalization"), "{why}");
+    assert!(why.contains("broadcasting"), "{why}");
+    let action = p.act(&[1.0f32, 2.0, 3.0, 4.0][..]).unwrap().to_vec();
+    assert!(
+        action.iter().all(|a| (a - 5.0f32.tanh()).abs() < 1e-6),
+        "{action:?}"
+    );
 }
 
 #[test]

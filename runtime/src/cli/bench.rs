@@ -38,6 +38,8 @@ pub struct Args {
 struct Report {
     model: String,
     engine: String,
+    /// The native engine's kernel path (`avx512`, `avx2`, `portable`); null on tract.
+    kernels: Option<&'static str>,
     runs: usize,
     p50_ms: f64,
     p90_ms: f64,
@@ -160,6 +162,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let report = Report {
         model: args.model.model.display().to_string(),
         engine: policy.info().engine.to_string(),
+        kernels: policy.info().kernels.map(|k| k.name()),
         runs: s.runs,
         p50_ms: s.p50_ms,
         p90_ms: s.p90_ms,
@@ -174,8 +177,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
+        let kernels = report
+            .kernels
+            .map(|k| format!(", {k} kernels"))
+            .unwrap_or_default();
         println!(
-            "{} ({} engine), one observation per call, one thread:",
+            "{} ({} engine{kernels}), one observation per call, one thread:",
             report.model, report.engine
         );
         print!(

@@ -1,9 +1,9 @@
 //! Inference engines behind [`crate::Policy`].
 //!
 //! * [`native`](compile): the graph compiled into a fixed list of steps over preallocated
-//!   buffers with AVX-512 kernels ([`Program`]); no allocation per call. Used whenever the
-//!   graph is made of the operators it covers (every d3rq export and the DrQ-v2-style
-//!   reference models).
+//!   buffers with AVX-512, AVX2 or portable kernels ([`Program`], [`kernels::isa`]); no
+//!   allocation per call. Used whenever the graph is made of the operators it covers (every
+//!   d3rq export and the DrQ-v2-style reference models) and the CPU has AVX-512 or AVX2.
 //! * [`tract`](TractEngine): tract-onnx's optimised plan, for any other graph tract can run.
 //!   Allocates its intermediate tensors on each call.
 

@@ -11,7 +11,7 @@
 //! Padding is applied beforehand by the program (a padded copy), so the kernel has no
 //! bounds checks.
 
-use super::Activation;
+use super::{Activation, Isa};
 
 /// Shape of one convolution (padding already applied to the input).
 #[derive(Debug, Clone)]
@@ -121,8 +121,14 @@ impl PackedConv {
         }
     }
 
-    /// Runs the convolution from `input` into `out` (`out_len()` floats, pixel-major).
+    /// Runs the convolution from `input` into `out` (`out_len()` floats, pixel-major) with
+    /// the process's kernel path ([`super::isa`]).
     pub fn run(&self, input: &[f32], out: &mut [f32]) {
+        self.run_on(super::isa(), input, out);
+    }
+
+    /// Runs on a given path (which must be available: checked, falling back to portable).
+    pub fn run_on(&self, isa: Isa, input: &[f32], out: &mut [f32]) {
         let g = &self.geom;
         let last_pixel = (g.out_hw.0 - 1) * g.stride.0 * g.in_strides.1
             + (g.out_hw.1 - 1) * g.stride.1 * g.in_strides.2;
@@ -133,12 +139,22 @@ impl PackedConv {
         );
         assert!(out.len() >= g.out_len(), "conv output too short");
         #[cfg(target_arch = "x86_64")]
-        if super::has_avx512() {
-            // SAFETY: AVX-512F is present (checked above), and the asserts above bound every
-            // input read (pixel offsets + tap offsets) and output write (out_len).
-            unsafe { avx512::run(self, input, out) };
-            return;
+        match isa {
+            Isa::Avx512 if isa.available() => {
+                // SAFETY: AVX-512F is present (checked), and the asserts above bound every
+                // input read (pixel offsets + tap offsets) and output write (out_len).
+                unsafe { avx512::run(self, input, out) };
+                return;
+            }
+            Isa::Avx2 if isa.available() => {
+                // SAFETY: AVX2 and FMA are present (checked); reads and writes are bounded
+                // by the asserts above, as for AVX-512.
+                unsafe { avx2::run(self, input, out) };
+                return;
+            }
+            _ => {}
         }
+        let _ = isa;
         self.run_portable(input, out);
     }
 
@@ -334,6 +350,114 @@ mod avx512 {
     }
 }
 
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    //! The AVX-512 kernel's scheme with 8-float vectors and 16 registers: a block of `P`
+    //! output pixels × one 16-channel group (two vectors) in `2·P` accumulators, plus the two
+    //! weight vectors and one broadcast: P ≤ 6 (12 + 2 + 1 = 15 registers).
+    use super::{Activation, PackedConv};
+    use std::arch::x86_64::*;
+
+    const BLOCKS: [usize; 3] = [6, 5, 4];
+
+    /// As in the AVX-512 kernel: the block size computing the fewest pixels for a row.
+    fn block_for(width: usize) -> usize {
+        BLOCKS
+            .iter()
+            .copied()
+            .filter(|&p| p <= width)
+            .min_by_key(|&p| (width.div_ceil(p) * p, usize::MAX - p))
+            .unwrap_or(1)
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn run(conv: &PackedConv, input: &[f32], out: &mut [f32]) {
+        let g = &conv.geom;
+        let (_, ys, xs) = g.in_strides;
+        let groups = g.cout_pad / 16;
+        let (oh, ow) = g.out_hw;
+        let pix_stride = g.stride.1 * xs;
+        let p = block_for(ow);
+        for c0 in 0..groups {
+            for oy in 0..oh {
+                let mut x0 = 0;
+                while x0 < ow {
+                    let xs0 = if x0 + p > ow { ow - p } else { x0 };
+                    let args = Block {
+                        inp: input.as_ptr().add(oy * g.stride.0 * ys + xs0 * pix_stride),
+                        pix_stride,
+                        window: &conv.window,
+                        cin: g.cin,
+                        chan_stride: g.in_strides.0,
+                        w: conv.weights.as_ptr().add(c0 * 16),
+                        w_stride: g.cout_pad,
+                        bias: conv.bias.as_ptr().add(c0 * 16),
+                        out: out.as_mut_ptr().add((oy * ow + xs0) * g.cout_pad + c0 * 16),
+                        out_stride: g.cout_pad,
+                        relu: conv.act == Activation::Relu,
+                    };
+                    match p {
+                        6 => block::<6>(&args),
+                        5 => block::<5>(&args),
+                        4 => block::<4>(&args),
+                        _ => block::<1>(&args),
+                    }
+                    x0 += p;
+                }
+            }
+        }
+        if !matches!(conv.act, Activation::None | Activation::Relu) {
+            for px in 0..oh * ow {
+                conv.act.apply(&mut out[px * g.cout_pad..][..g.cout]);
+            }
+        }
+    }
+
+    struct Block<'a> {
+        inp: *const f32,
+        pix_stride: usize,
+        window: &'a [usize],
+        cin: usize,
+        chan_stride: usize,
+        w: *const f32,
+        w_stride: usize,
+        bias: *const f32,
+        out: *mut f32,
+        out_stride: usize,
+        relu: bool,
+    }
+
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn block<const P: usize>(a: &Block) {
+        let ps = a.pix_stride;
+        let b = [_mm256_loadu_ps(a.bias), _mm256_loadu_ps(a.bias.add(8))];
+        let mut acc = [b; P];
+        let mut w = a.w;
+        for &off in a.window {
+            let mut x = a.inp.add(off);
+            for _ in 0..a.cin {
+                let w0 = _mm256_loadu_ps(w);
+                let w1 = _mm256_loadu_ps(w.add(8));
+                for (p, acc_p) in acc.iter_mut().enumerate() {
+                    let xb = _mm256_broadcast_ss(&*x.add(p * ps));
+                    acc_p[0] = _mm256_fmadd_ps(xb, w0, acc_p[0]);
+                    acc_p[1] = _mm256_fmadd_ps(xb, w1, acc_p[1]);
+                }
+                x = x.add(a.chan_stride);
+                w = w.add(a.w_stride);
+            }
+        }
+        let zero = _mm256_setzero_ps();
+        for (p, acc_p) in acc.iter().enumerate() {
+            for (j, &v) in acc_p.iter().enumerate() {
+                let v = if a.relu { _mm256_max_ps(v, zero) } else { v };
+                _mm256_storeu_ps(a.out.add(p * a.out_stride + 8 * j), v);
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -403,16 +527,14 @@ mod tests {
         let mut conv = PackedConv::new(geom, &wt, Some(&b));
         conv.act = Activation::Relu;
         let want = reference(&x, (c, hw, hw), &wt, &b, cout, k, s);
-        let mut fast = vec![f32::NAN; conv.geom.out_len()];
-        let mut portable = vec![f32::NAN; conv.geom.out_len()];
-        conv.run(&x, &mut fast);
-        conv.run_portable(&x, &mut portable);
         let cp = conv.geom.cout_pad;
-        for co in 0..cout {
-            for px in 0..o * o {
-                let w = want[co * o * o + px];
-                for got in [fast[px * cp + co], portable[px * cp + co]] {
-                    assert!((got - w).abs() < 1e-5, "co {co} px {px}: {got} vs {w}");
+        for isa in Isa::all_available() {
+            let mut got = vec![f32::NAN; conv.geom.out_len()];
+            conv.run_on(isa, &x, &mut got);
+            for co in 0..cout {
+                for px in 0..o * o {
+                    let (g, w) = (got[px * cp + co], want[co * o * o + px]);
+                    assert!((g - w).abs() < 1e-5, "{isa:?} co {co} px {px}: {g} vs {w}");
                 }
             }
         }

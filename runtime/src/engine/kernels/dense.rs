@@ -8,7 +8,7 @@
 //! channels-last convolution output): rows are permuted at packing time, never the input at
 //! run time.
 
-use super::Activation;
+use super::{Activation, Isa};
 
 /// A dense layer ready to run.
 #[derive(Debug, Clone)]
@@ -55,20 +55,37 @@ impl PackedDense {
         }
     }
 
-    /// Runs the layer: `x` has `k` floats, `out` at least `n`.
+    /// Runs the layer: `x` has `k` floats, `out` at least `n`, with the process's kernel
+    /// path ([`super::isa`]).
     pub fn run(&self, x: &[f32], out: &mut [f32]) {
+        self.run_on(super::isa(), x, out);
+    }
+
+    /// Runs on a given path (which must be available: checked, falling back to portable).
+    pub fn run_on(&self, isa: Isa, x: &[f32], out: &mut [f32]) {
         assert!(
             x.len() >= self.k && out.len() >= self.n,
             "dense buffers too short"
         );
         #[cfg(target_arch = "x86_64")]
-        if super::has_avx512() {
-            // SAFETY: AVX-512F is present; reads stay within `k` floats of `x` (masked tail)
-            // and `n·k_pad` of the weights, writes within `n` floats of `out` (asserted).
-            unsafe { avx512::run(self, x, out) };
-            self.act.apply(&mut out[..self.n]);
-            return;
+        match isa {
+            Isa::Avx512 if isa.available() => {
+                // SAFETY: AVX-512F is present; reads stay within `k` floats of `x` (masked
+                // tail) and `n·k_pad` of the weights, writes within `n` floats of `out`.
+                unsafe { avx512::run(self, x, out) };
+                self.act.apply(&mut out[..self.n]);
+                return;
+            }
+            Isa::Avx2 if isa.available() => {
+                // SAFETY: AVX2 and FMA are present; reads and writes bounded as for AVX-512
+                // (the tail of `x` through a masked load).
+                unsafe { avx2::run(self, x, out) };
+                self.act.apply(&mut out[..self.n]);
+                return;
+            }
+            _ => {}
         }
+        let _ = isa;
         self.run_portable(x, out);
     }
 
@@ -171,6 +188,84 @@ mod avx512 {
     }
 }
 
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    //! The AVX-512 kernel's scheme with 8-float vectors: four rows at a time, two
+    //! accumulators per row (8 registers), the shared input vectors loaded once.
+    use super::PackedDense;
+    use std::arch::x86_64::*;
+
+    /// The sum of a vector's eight lanes.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn sum(v: __m256) -> f32 {
+        let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+        let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
+        _mm_cvtss_f32(_mm_add_ss(s, _mm_shuffle_ps::<1>(s, s)))
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn run(d: &PackedDense, x: &[f32], out: &mut [f32]) {
+        let full = d.k / 8;
+        let tail = d.k % 8;
+        // Lanes below `tail` load, the rest read as zero (and touch no memory).
+        let lanes: [i32; 8] = std::array::from_fn(|i| if i < tail { -1 } else { 0 });
+        let mask = _mm256_loadu_si256(lanes.as_ptr().cast());
+        let xp = x.as_ptr();
+        let mut j = 0;
+        while j + 4 <= d.n {
+            let w = d.weights.as_ptr().add(j * d.k_pad);
+            let rows = [w, w.add(d.k_pad), w.add(2 * d.k_pad), w.add(3 * d.k_pad)];
+            let mut a = [_mm256_setzero_ps(); 8];
+            let mut i = 0;
+            while i + 2 <= full {
+                let (x0, x1) = (
+                    _mm256_loadu_ps(xp.add(8 * i)),
+                    _mm256_loadu_ps(xp.add(8 * i + 8)),
+                );
+                for (r, row) in rows.iter().enumerate() {
+                    a[r] = _mm256_fmadd_ps(_mm256_loadu_ps(row.add(8 * i)), x0, a[r]);
+                    a[r + 4] = _mm256_fmadd_ps(_mm256_loadu_ps(row.add(8 * i + 8)), x1, a[r + 4]);
+                }
+                i += 2;
+            }
+            if i < full {
+                let x0 = _mm256_loadu_ps(xp.add(8 * i));
+                for (r, row) in rows.iter().enumerate() {
+                    a[r] = _mm256_fmadd_ps(_mm256_loadu_ps(row.add(8 * i)), x0, a[r]);
+                }
+            }
+            if tail > 0 {
+                let x0 = _mm256_maskload_ps(xp.add(8 * full), mask);
+                for (r, row) in rows.iter().enumerate() {
+                    a[r] = _mm256_fmadd_ps(_mm256_loadu_ps(row.add(8 * full)), x0, a[r]);
+                }
+            }
+            for r in 0..4 {
+                *out.get_unchecked_mut(j + r) = sum(_mm256_add_ps(a[r], a[r + 4])) + d.bias[j + r];
+            }
+            j += 4;
+        }
+        while j < d.n {
+            let w = d.weights.as_ptr().add(j * d.k_pad);
+            let mut a = _mm256_setzero_ps();
+            for i in 0..full {
+                a = _mm256_fmadd_ps(
+                    _mm256_loadu_ps(w.add(8 * i)),
+                    _mm256_loadu_ps(xp.add(8 * i)),
+                    a,
+                );
+            }
+            if tail > 0 {
+                let x0 = _mm256_maskload_ps(xp.add(8 * full), mask);
+                a = _mm256_fmadd_ps(_mm256_loadu_ps(w.add(8 * full)), x0, a);
+            }
+            *out.get_unchecked_mut(j) = sum(a) + d.bias[j];
+            j += 1;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -193,16 +288,15 @@ mod tests {
         let b = rand_vec(n, 9);
         let ident: Vec<usize> = (0..k).collect();
         let d = PackedDense::new(n, k, &ident, |kl, j| w[kl * n + j], Some(b.clone()));
-        let mut fast = vec![f32::NAN; n];
-        let mut portable = vec![f32::NAN; n];
-        d.run(&x, &mut fast);
-        d.run_portable(&x, &mut portable);
-        for j in 0..n {
-            let want: f64 = (0..k).map(|i| (x[i] * w[i * n + j]) as f64).sum::<f64>() + b[j] as f64;
-            for got in [fast[j], portable[j]] {
+        for isa in Isa::all_available() {
+            let mut got = vec![f32::NAN; n];
+            d.run_on(isa, &x, &mut got);
+            for (j, &got) in got.iter().enumerate() {
+                let want: f64 =
+                    (0..k).map(|i| (x[i] * w[i * n + j]) as f64).sum::<f64>() + b[j] as f64;
                 assert!(
                     (got as f64 - want).abs() < 1e-4,
-                    "n {n} k {k} j {j}: {got} vs {want}"
+                    "{isa:?} n {n} k {k} j {j}: {got} vs {want}"
                 );
             }
         }
@@ -230,8 +324,10 @@ mod tests {
         let x_mem = [20.0f32, 30.0, 0.0, 10.0]; // logical x = [10, 20, 30]
         let w = [1.0f32, 2.0, 3.0]; // one output
         let d = PackedDense::new(1, 4, &perm, |k, _| w[k], None);
-        let mut out = [0.0];
-        d.run(&x_mem, &mut out);
-        assert_eq!(out[0], 10.0 + 40.0 + 90.0);
+        for isa in Isa::all_available() {
+            let mut out = [0.0];
+            d.run_on(isa, &x_mem, &mut out);
+            assert_eq!(out[0], 10.0 + 40.0 + 90.0, "{isa:?}");
+        }
     }
 }
