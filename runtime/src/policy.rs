@@ -395,11 +395,15 @@ impl PolicyModel {
             EngineChoice::Tract => Err("tract engine requested".to_string()),
             // Measured on the DrQ-v2 actor (runtime/README, "Kernel paths"): the portable
             // kernels are several times slower than tract, so `auto` does not pick them.
-            EngineChoice::Auto if isa == Isa::Portable => Err(format!(
-                "the native engine's portable kernels are slower than tract (this CPU has \
-                 neither AVX-512 nor AVX2+FMA, or D3RQ_RUNTIME_ISA={})",
-                isa.name()
-            )),
+            EngineChoice::Auto if isa == Isa::Portable => Err(if Isa::best() == Isa::Portable {
+                "this CPU has neither AVX-512 nor AVX2+FMA, and the native engine's portable \
+                 kernels are slower than tract"
+                    .to_string()
+            } else {
+                "D3RQ_RUNTIME_ISA=portable, and the portable kernels are slower than tract \
+                 (--engine native runs them anyway)"
+                    .to_string()
+            }),
             _ => compile::compile(
                 graph,
                 dir,

@@ -10,8 +10,6 @@
 //! reference).
 
 #![warn(missing_docs)]
-// `u64::is_multiple_of` is newer than the workspace's rust-version (1.85).
-#![allow(clippy::manual_is_multiple_of)]
 
 pub mod agent;
 pub mod augment;

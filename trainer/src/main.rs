@@ -1,9 +1,6 @@
 //! `trainer`: trains D3rQ (or the DrQ-v2 baseline) on DMC tasks, benchmarks its update,
 //! prints resolved configurations, and exports trained policies to ONNX.
 
-// `u64::is_multiple_of` is newer than the workspace's rust-version (1.85).
-#![allow(clippy::manual_is_multiple_of)]
-
 mod cli;
 
 use anyhow::Result;

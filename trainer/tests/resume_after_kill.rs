@@ -1,4 +1,4 @@
-//! Checkpoints and resume (issue item 7): a run is SIGKILLed mid-way, resumed from its last
+//! Checkpoints and resume: a run is SIGKILLed mid-way, resumed from its last
 //! checkpoint, and finishes with its counters continuing and its logs consistent; damaged
 //! checkpoints are refused with a clear error.
 

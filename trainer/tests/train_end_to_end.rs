@@ -1,4 +1,4 @@
-//! End-to-end training runs of the `trainer` binary (issue item 9, CI part): a short pixel run
+//! End-to-end training runs of the `trainer` binary: a short pixel run
 //! that exercises every part, a state run that must beat a random policy on cartpole_balance,
 //! a two-actor run that keeps DrQ-v2's update ratio, and two pixel actors in child processes.
 

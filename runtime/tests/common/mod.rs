@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-/// `/work/shared/onnx-reference` seen from the workspace root (the runtime crate's parent).
+/// `../shared/onnx-reference` beside the workspace (or inside it).
 pub fn reference_dir() -> PathBuf {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/onnx-reference");
     let alt = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/onnx-reference");

@@ -1,4 +1,4 @@
-//! The training loop (D3RQ.md, "Exploration and schedule"; issue items 5–7): a run directory
+//! The training loop (D3RQ.md, "Exploration and schedule"): a run directory
 //! with the resolved config, CSV logs, a learning curve and an evaluation GIF; DrQ-v2's
 //! synchronous loop for one actor, N actor threads otherwise; checkpoints and resume.
 

@@ -322,7 +322,7 @@ impl Session {
     pub fn update_due(&self, step: u64, replay_steps: u64) -> bool {
         let seed = self.config.seed_steps();
         step >= seed
-            && step % self.config.update_every_steps == 0
+            && step.is_multiple_of(self.config.update_every_steps)
             && replay_steps >= seed.max(self.config.nstep as u64 + 1)
     }
 
@@ -380,7 +380,8 @@ impl Session {
     /// from frame 0; never twice at one frame).
     pub fn eval_due(&self) -> bool {
         let every = (self.config.eval_every_frames / self.config.action_repeat as u64).max(1);
-        self.counters.global_step % every == 0 && self.last_eval_frame != Some(self.frame())
+        self.counters.global_step.is_multiple_of(every)
+            && self.last_eval_frame != Some(self.frame())
     }
 
     /// Whether an evaluation is due when steps advance in jumps (distributed actors): the

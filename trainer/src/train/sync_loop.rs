@@ -59,7 +59,7 @@ pub fn run(s: &mut Session, mut env: Box<dyn AgentEnv>) -> Result<(), TrainError
             }
             None => true,
         };
-        if s.counters.global_step % 64 == 0 {
+        if s.counters.global_step.is_multiple_of(64) {
             s.progress.set_frame(s.frame());
         }
         if last {
