@@ -153,8 +153,10 @@ fn a_killed_worker_is_named_and_keeps_failing() {
 fn a_worker_that_hangs_without_exiting_times_out_and_is_killed() {
     let def = dmc::suite::get("cartpole_swingup").unwrap();
     let timeout = std::time::Duration::from_secs(2);
+    // Building the env may take longer than that on a loaded machine; only the reply to a
+    // command is under test.
     let options = dmc::ProcessOptions {
-        start_timeout: timeout,
+        start_timeout: std::time::Duration::from_secs(120),
         reply_timeout: timeout,
     };
     let mut venv =
@@ -182,7 +184,11 @@ fn a_worker_that_hangs_without_exiting_times_out_and_is_killed() {
     let mut c = Command::new("sh");
     c.args(["-c", "exec sleep 30"]);
     let start = std::time::Instant::now();
-    let e = VecPixelEnv::spawn_processes_with(def, &xml_dir(), fast(), 1, c, options)
+    let silent = dmc::ProcessOptions {
+        start_timeout: timeout,
+        reply_timeout: timeout,
+    };
+    let e = VecPixelEnv::spawn_processes_with(def, &xml_dir(), fast(), 1, c, silent)
         .err()
         .expect("a silent worker is an error")
         .to_string();
