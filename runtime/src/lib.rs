@@ -14,7 +14,7 @@
 #![warn(missing_docs)]
 
 pub mod contract;
-pub mod engine;
+pub(crate) mod engine;
 mod error;
 pub mod ffi;
 pub mod model_file;
@@ -24,6 +24,7 @@ pub mod schedule;
 pub mod stats;
 
 pub use contract::{ElemType, ObsKind, PolicyMetadata};
+pub use engine::kernels::Isa;
 pub use engine::EngineKind;
 pub use error::{Result, RuntimeError};
 pub use policy::{EngineChoice, LoadOptions, Obs, Policy, PolicyInfo, PolicyModel};

@@ -10,8 +10,8 @@
 //!   0.5` normalisation) becomes one 256-entry lookup table, exact to the bit;
 //! * convolution outputs stay channels-last, and a Flatten of one feeding a dense layer is
 //!   absorbed by permuting the dense weights at load time;
-//! * ReLU/Tanh/Sigmoid after a convolution or dense layer, and a bias Add after a MatMul, are
-//!   fused into that layer;
+//! * activations after a convolution or dense layer, a bias Add after a MatMul, and a
+//!   BatchNormalization after either are fused into that layer;
 //! * buffers are reused as soon as their value is dead, element-wise steps run in place.
 
 mod attrs;
@@ -85,6 +85,7 @@ const OPERATORS: &[(&str, OpCompiler)] = &[
 
 /// The names of the operators the native engine compiles (some uses of them may still fall
 /// back to tract).
+#[cfg(test)]
 pub fn native_operators() -> impl Iterator<Item = &'static str> {
     OPERATORS.iter().map(|(name, _)| *name)
 }
