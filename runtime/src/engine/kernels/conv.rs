@@ -181,6 +181,36 @@ impl PackedConv {
     }
 }
 
+/// One block of output pixels × channels for the SIMD kernels: where its input, weights,
+/// bias and output start, and the strides between them.
+#[cfg(target_arch = "x86_64")]
+struct Block<'a> {
+    inp: *const f32,
+    pix_stride: usize,
+    window: &'a [usize],
+    cin: usize,
+    chan_stride: usize,
+    w: *const f32,
+    w_stride: usize,
+    bias: *const f32,
+    out: *mut f32,
+    out_stride: usize,
+    relu: bool,
+}
+
+/// Of the pixel-block sizes `blocks`, the one computing the fewest pixels for a row of
+/// `width` (the last block of a row overlaps the previous one), or 1 for rows narrower than
+/// every block.
+#[cfg(target_arch = "x86_64")]
+fn block_for(width: usize, blocks: &[usize]) -> usize {
+    blocks
+        .iter()
+        .copied()
+        .filter(|&p| p <= width)
+        .min_by_key(|&p| (width.div_ceil(p) * p, usize::MAX - p))
+        .unwrap_or(1)
+}
+
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
     //! Register budget (32 zmm): `P·CB` accumulators + `CB` weight vectors + the `P`
@@ -193,7 +223,7 @@ mod avx512 {
     //! with 16/32/64 channels), so every broadcast address is `base + tap + constant` and
     //! the loop needs two address registers whatever `P`. Other strides use the same kernel
     //! with a run-time distance.
-    use super::{Activation, PackedConv};
+    use super::{block_for, Activation, Block, PackedConv};
     use std::arch::x86_64::*;
 
     /// Pixel-block sizes tried for a chunk of `cb` vectors, largest first.
@@ -203,17 +233,6 @@ mod avx512 {
             2 => &[9, 8, 7],
             _ => &[5, 4],
         }
-    }
-
-    /// The block size computing the fewest pixels for a row of `width` (the last block of
-    /// a row overlaps the previous one), or 1 for rows narrower than every block.
-    fn block_for(width: usize, cb: usize) -> usize {
-        blocks(cb)
-            .iter()
-            .copied()
-            .filter(|&p| p <= width)
-            .min_by_key(|&p| (width.div_ceil(p) * p, usize::MAX - p))
-            .unwrap_or(1)
     }
 
     #[target_feature(enable = "avx512f")]
@@ -230,7 +249,7 @@ mod avx512 {
                 n if n >= 2 => 2,
                 _ => 1,
             };
-            let p = block_for(ow, cb);
+            let p = block_for(ow, blocks(cb));
             for oy in 0..oh {
                 let mut x0 = 0;
                 while x0 < ow {
@@ -261,20 +280,6 @@ mod avx512 {
                 conv.act.apply(&mut out[px * g.cout_pad..][..g.cout]);
             }
         }
-    }
-
-    struct Block<'a> {
-        inp: *const f32,
-        pix_stride: usize,
-        window: &'a [usize],
-        cin: usize,
-        chan_stride: usize,
-        w: *const f32,
-        w_stride: usize,
-        bias: *const f32,
-        out: *mut f32,
-        out_stride: usize,
-        relu: bool,
     }
 
     /// Picks the instantiation for (pixel stride, CB, P); `0` as the stride constant means
@@ -355,20 +360,10 @@ mod avx2 {
     //! The AVX-512 kernel's scheme with 8-float vectors and 16 registers: a block of `P`
     //! output pixels × one 16-channel group (two vectors) in `2·P` accumulators, plus the two
     //! weight vectors and one broadcast: P ≤ 6 (12 + 2 + 1 = 15 registers).
-    use super::{Activation, PackedConv};
+    use super::{block_for, Activation, Block, PackedConv};
     use std::arch::x86_64::*;
 
     const BLOCKS: [usize; 3] = [6, 5, 4];
-
-    /// As in the AVX-512 kernel: the block size computing the fewest pixels for a row.
-    fn block_for(width: usize) -> usize {
-        BLOCKS
-            .iter()
-            .copied()
-            .filter(|&p| p <= width)
-            .min_by_key(|&p| (width.div_ceil(p) * p, usize::MAX - p))
-            .unwrap_or(1)
-    }
 
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn run(conv: &PackedConv, input: &[f32], out: &mut [f32]) {
@@ -377,7 +372,7 @@ mod avx2 {
         let groups = g.cout_pad / 16;
         let (oh, ow) = g.out_hw;
         let pix_stride = g.stride.1 * xs;
-        let p = block_for(ow);
+        let p = block_for(ow, &BLOCKS);
         for c0 in 0..groups {
             for oy in 0..oh {
                 let mut x0 = 0;
@@ -411,20 +406,6 @@ mod avx2 {
                 conv.act.apply(&mut out[px * g.cout_pad..][..g.cout]);
             }
         }
-    }
-
-    struct Block<'a> {
-        inp: *const f32,
-        pix_stride: usize,
-        window: &'a [usize],
-        cin: usize,
-        chan_stride: usize,
-        w: *const f32,
-        w_stride: usize,
-        bias: *const f32,
-        out: *mut f32,
-        out_stride: usize,
-        relu: bool,
     }
 
     #[inline]
