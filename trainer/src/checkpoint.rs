@@ -45,6 +45,10 @@ pub struct TrainState {
     pub last_eval_frame: Option<u64>,
     /// Whether `replay.d3rq` was saved with this checkpoint.
     pub has_replay: bool,
+    /// With remote actors: where the learner was in the broker's episode stream. Absent in
+    /// runs without a broker (and in checkpoints written before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub broker: Option<crate::broker::BrokerCursor>,
 }
 
 /// A loaded checkpoint.
@@ -148,6 +152,13 @@ mod tests {
             config_toml: "task = \"cartpole_swingup\"\n".into(),
             last_eval_frame: Some(2000),
             has_replay: false,
+            broker: Some(crate::broker::BrokerCursor {
+                run: "cartpole_swingup/x_s1".into(),
+                last_id: "1765900000000-3".into(),
+                seen: [("00ff".to_string(), 4)].into(),
+                max_actor: 2,
+                received_steps: 1500,
+            }),
         };
         let tensors = vec![
             (

@@ -390,8 +390,13 @@ impl Config {
             path: path.to_path_buf(),
             source,
         })?;
-        let config: Config = toml::from_str(&text).map_err(|e| ConfigError::Parse {
-            source_name: path.display().to_string(),
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Parses a resolved configuration from TOML text; `source_name` names it in errors.
+    pub fn from_toml_str(text: &str, source_name: &str) -> Result<Config, ConfigError> {
+        let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            source_name: source_name.to_string(),
             message: e.to_string(),
         })?;
         config.validate()?;
@@ -520,9 +525,6 @@ impl Config {
         }
         if self.prefetch_batches == 0 {
             return bad("prefetch_batches", "must be at least 1");
-        }
-        if self.actors == 0 {
-            return bad("actors", "must be at least 1");
         }
         if self.actor_sync_every == 0 {
             return bad("actor_sync_every", "must be at least 1");

@@ -22,7 +22,11 @@ pub const COLUMNS: &[&str] = &[
     "stddev",
     "updates",
     "wall_s",
+    "actor",
 ];
+
+/// The columns of logs written before the `actor` column existed (migrated on resume).
+const COLUMNS_BEFORE_ACTOR: usize = 13;
 
 /// One row; `None` is written as an empty cell.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -53,6 +57,9 @@ pub struct Row {
     pub updates: u64,
     /// Training wall time so far, seconds.
     pub wall_s: f64,
+    /// Who collected the episode: `local-K` (an actor of the learner's machine), `remote-K`
+    /// (an actor through the broker); `learner` for evaluations.
+    pub actor: String,
 }
 
 fn cell(v: Option<f64>) -> String {
@@ -65,7 +72,7 @@ fn cell(v: Option<f64>) -> String {
 impl Row {
     fn to_line(&self) -> String {
         format!(
-            "{},{},{},{:.4},{:.1},{},{:.2},{},{},{},{:.4},{},{:.1}\n",
+            "{},{},{},{:.4},{:.1},{},{:.2},{},{},{},{:.4},{},{:.1},{}\n",
             self.frame,
             self.step,
             self.episode,
@@ -78,7 +85,8 @@ impl Row {
             cell(self.mean_q),
             self.stddev,
             self.updates,
-            self.wall_s
+            self.wall_s,
+            self.actor
         )
     }
 }
@@ -124,23 +132,34 @@ impl CsvLog {
     }
 
     /// Rewrites `path` (atomically) keeping the header and the rows with `frame <= last_frame`
-    /// (no row when `last_frame` is `None`).
+    /// (no row when `last_frame` is `None`). A log from before the `actor` column gets it
+    /// (empty in the old rows).
     pub fn truncate_after(path: &Path, last_frame: Option<u64>) -> Result<(), WriteError> {
         let Ok(file) = File::open(path) else {
             return Ok(()); // nothing logged yet
         };
         let mut kept = String::new();
+        let mut columns = COLUMNS.len();
         for (i, line) in BufReader::new(file).lines().enumerate() {
             let line = line.map_err(|source| WriteError {
                 path: path.to_path_buf(),
                 source,
             })?;
+            if i == 0 {
+                columns = line.split(',').count();
+                kept.push_str(&COLUMNS.join(","));
+                kept.push('\n');
+                continue;
+            }
             let frame = line.split(',').next().and_then(|f| f.parse::<u64>().ok());
-            // The header, and complete rows up to the checkpoint; a torn last line is dropped.
-            let complete = line.split(',').count() == COLUMNS.len();
+            // Complete rows up to the checkpoint; a torn last line is dropped.
+            let complete = line.split(',').count() == columns;
             let keep = matches!((frame, last_frame), (Some(f), Some(last)) if f <= last);
-            if i == 0 || (complete && keep) {
+            if complete && keep {
                 kept.push_str(&line);
+                if columns == COLUMNS_BEFORE_ACTOR {
+                    kept.push(',');
+                }
                 kept.push('\n');
             }
         }
@@ -207,6 +226,34 @@ mod tests {
         assert_eq!(CsvLog::read_returns(&path).last(), Some(&(3000, 9.0)));
         CsvLog::truncate_after(&path, None).unwrap();
         assert_eq!(std::fs::read_to_string(&path).unwrap().lines().count(), 1);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_log_from_before_the_actor_column_gets_it_on_resume() {
+        let dir = std::env::temp_dir().join(format!("d3rq-csv-old-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("train.csv");
+        let old_header = COLUMNS[..COLUMNS_BEFORE_ACTOR].join(",");
+        std::fs::write(
+            &path,
+            format!("{old_header}\n1000,500,1,10.0,500.0,,2.00,,,,1.0000,0,5.0\n2000,1000,2,11.0,500.0,,2.00,,,,1.0000,0,9.0\n"),
+        )
+        .unwrap();
+        CsvLog::truncate_after(&path, Some(1000)).unwrap();
+        let mut log = CsvLog::open(&path).unwrap();
+        log.write(&Row {
+            frame: 2000,
+            actor: "remote-2".into(),
+            ..Default::default()
+        })
+        .unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines[0], COLUMNS.join(","));
+        assert!(lines[1].ends_with("5.0,"), "{}", lines[1]);
+        assert!(lines[2].ends_with(",remote-2"), "{}", lines[2]);
+        assert!(lines.iter().all(|l| l.split(',').count() == COLUMNS.len()));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -7,12 +7,13 @@
 //! state), [`augment`] (random shift), [`replay`] (frame store, sampling, prefetch thread),
 //! [`schedule`] (σ schedules), [`rng`] (serialisable RNG), [`device`] (CPU/CUDA, threads),
 //! [`export`] (ONNX export of the policy), [`compare`] (curves of several runs and a published
-//! reference).
+//! reference), [`broker`] (remote actors through Redis).
 
 #![warn(missing_docs)]
 
 pub mod agent;
 pub mod augment;
+pub mod broker;
 pub mod checkpoint;
 pub mod compare;
 pub mod config;

@@ -20,6 +20,9 @@ struct Cli {
 enum Command {
     /// Train D3rQ (or `--critic scalar`: DrQ-v2) on a DMC task; `--resume RUN_DIR` continues.
     Train(cli::train_cmd::TrainArgs),
+    /// Act for a run whose learner trains with `--broker URL`, from any machine that reaches
+    /// the broker: the run's config, task and weights come from there.
+    Actor(cli::actor_cmd::ActorArgs),
     /// Print the resolved configuration (defaults, overlays, file, --set, flags) as TOML.
     Config(ConfigArgs),
     /// Time one full update (batch 256, pixels by default) per compute variant, optionally
@@ -74,6 +77,7 @@ fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Command::Train(args) => cli::train_cmd::run(args)?,
+        Command::Actor(args) => cli::actor_cmd::run(args)?,
         Command::Config(args) => {
             let config = Config::resolve(&args.layers())?;
             print!("{}", config.to_toml());

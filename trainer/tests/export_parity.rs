@@ -567,6 +567,7 @@ fn fake_run(dir: &Path, config: &Config, agent: &Agent, step: u64, eval: &[(u64,
         config_toml: config.to_toml(),
         last_eval_frame: eval.last().map(|e| e.0),
         has_replay: false,
+        broker: None,
     };
     checkpoint::save(&dir.join(CHECKPOINT_FILE), &state, &agent.state_tensors()).unwrap();
     let mut log = CsvLog::open(&dir.join(EVAL_CSV)).unwrap();

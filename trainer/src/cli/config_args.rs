@@ -34,7 +34,7 @@ pub struct ConfigArgs {
     /// libtorch intra-op threads (0: libtorch's default).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Actor threads (1: DrQ-v2's synchronous loop).
+    /// Local actor threads (1: DrQ-v2's synchronous loop; 0 with --broker: remote actors only).
     #[arg(long)]
     pub actors: Option<usize>,
     /// Keep the replay in checkpoints so resume continues it.

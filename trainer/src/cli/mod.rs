@@ -1,5 +1,6 @@
 //! Subcommands of the `trainer` binary.
 
+pub mod actor_cmd;
 pub mod bench_update;
 pub mod compare_cmd;
 pub mod config_args;

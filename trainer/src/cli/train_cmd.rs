@@ -21,6 +21,11 @@ pub struct TrainArgs {
     /// No progress bar.
     #[arg(long)]
     no_progress: bool,
+    /// Publish the run to this Redis broker and take episodes from remote actors
+    /// (`trainer actor --broker URL` on any machine), e.g. redis://10.0.0.2:6379/0 or
+    /// redis://:PASSWORD@HOST:PORT. Not stored in the run: give it again with --resume.
+    #[arg(long, value_name = "URL")]
+    broker: Option<String>,
 }
 
 /// Runs training and prints the run directory.
@@ -40,6 +45,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         config,
         resume: args.resume.clone(),
         progress: !args.no_progress,
+        broker: args.broker.clone(),
     };
     let dir = train(&options).context("training failed")?;
     println!("{}", dir.display());

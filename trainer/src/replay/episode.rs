@@ -54,6 +54,26 @@ impl Episode {
         self.rewards.is_empty()
     }
 
+    /// The newest frame of each observation, concatenated (pixel episodes).
+    pub fn frames(&self) -> &[u8] {
+        &self.frames
+    }
+
+    /// The state of each observation, concatenated (state episodes).
+    pub fn states(&self) -> &[f32] {
+        &self.states
+    }
+
+    /// The actions taken, `action_dim` per step.
+    pub fn actions(&self) -> &[f32] {
+        &self.actions
+    }
+
+    /// The reward of each step.
+    pub fn rewards(&self) -> &[f32] {
+        &self.rewards
+    }
+
     /// Number of observations recorded (steps + 1 once started).
     pub fn observations(&self) -> usize {
         self.observations

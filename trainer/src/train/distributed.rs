@@ -5,6 +5,12 @@
 //! all actors — and evaluates and checkpoints. Actors that run ahead of the learner by more than
 //! a small slack wait, so N actors buy frames/s where acting (physics, rendering) is the
 //! bottleneck, and the ratio holds whatever N is.
+//!
+//! With `--broker URL`, actors on other machines (`trainer actor`) feed the same loop through
+//! Redis ([`crate::broker`]): their whole episodes count as steps when they arrive, and they
+//! start an episode only while the steps received are below the learner's bound plus one
+//! episode, so a remote actor is at most two episodes ahead of the ratio (the one it may start
+//! and the one in flight); updates wait for data as with local actors.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, Sender};
@@ -15,6 +21,7 @@ use std::time::{Duration, Instant};
 use tch::Device;
 
 use crate::agent::{AgentSpec, HostWeights, Policy};
+use crate::broker::{LearnerBroker, RunShape};
 use crate::config::Config;
 use crate::env::{make_actor_env, make_env};
 use crate::replay::{Episode, Replay};
@@ -35,8 +42,8 @@ struct Shared {
     replay: Arc<RwLock<Replay>>,
     /// Agent steps started, over all actors.
     steps: AtomicU64,
-    /// Steps the actors may start before waiting for the learner (`u64::MAX` while the learner
-    /// cannot update yet: seed phase, replay still filling).
+    /// Steps the actors may start before waiting for the learner (until it can update: the
+    /// seed steps, or after a resume what the replay still lacks).
     allowed: AtomicU64,
     stop: AtomicBool,
     board: Board,
@@ -169,7 +176,7 @@ fn handle(s: &mut Session, rx: &Receiver<ActorMessage>, shared: &Shared) -> Resu
                     .min(s.config.train_steps());
                 s.actor_rngs[r.actor] = r.rng;
                 let fps = (r.length * s.config.action_repeat as u64) as f64 / r.seconds.max(1e-9);
-                s.log_episode(r.ret, r.length, fps)?;
+                s.log_episode(r.ret, r.length, fps, &format!("local-{}", r.actor))?;
             }
             ActorMessage::Failed(actor, message) => {
                 return Err(TrainError::Actor { actor, message })
@@ -179,14 +186,106 @@ fn handle(s: &mut Session, rx: &Receiver<ActorMessage>, shared: &Shared) -> Resu
     Ok(())
 }
 
-/// Runs N actors and the learner until `train_frames`.
-pub fn run(s: &mut Session) -> Result<(), TrainError> {
+/// The learner's end of the broker and what it has taken in.
+struct Remote {
+    broker: LearnerBroker,
+    /// Version of the weights last published (the update count when published, plus one).
+    version: u64,
+    /// Steps of one DMC episode (1000 frames): remote actors' lead over the ratio.
+    episode_steps: u64,
+    episodes: u64,
+    ingest_seconds: f64,
+}
+
+/// The run's id on the broker: `task/stamp_sSEED`, its directory's last two components.
+fn broker_run_id(s: &Session) -> String {
+    let name = |p: Option<&std::path::Path>| {
+        p.and_then(|p| p.file_name())
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    };
+    format!("{}/{}", name(s.dir.parent()), name(Some(&s.dir)))
+}
+
+fn open_remote(s: &mut Session, url: &str) -> Result<Remote, TrainError> {
+    let shape = RunShape {
+        run: s
+            .broker_cursor
+            .as_ref()
+            .map(|c| c.run.clone())
+            .unwrap_or_else(|| broker_run_id(s)),
+        task: s.config.task.clone(),
+        layout: s.layout(),
+        action_dim: s.agent.spec().action_dim as usize,
+    };
+    let broker = LearnerBroker::open(url, shape, s.config.to_toml(), s.broker_cursor.clone())?;
+    s.progress.note(&format!(
+        "broker {}: run {} — on other machines, `trainer actor --broker {}` joins it",
+        broker.url(),
+        broker.run(),
+        broker.url()
+    ));
+    let mut remote = Remote {
+        broker,
+        version: s.counters.updates + 1,
+        episode_steps: 1000 / s.config.action_repeat as u64,
+        episodes: 0,
+        ingest_seconds: 0.0,
+    };
+    let weights = s.agent.policy.host_weights()?;
+    remote.broker.publish_weights(remote.version, &weights)?;
+    Ok(remote)
+}
+
+/// Takes the episodes remote actors sent into the replay and logs them; renews the heartbeat
+/// (republishing the weights to a broker that lost them) and publishes the rate limits.
+fn ingest(s: &mut Session, remote: &mut Remote, shared: &Shared) -> Result<(), TrainError> {
+    if remote.broker.heartbeat_if_due()? {
+        let weights = s.agent.policy.host_weights()?;
+        remote.broker.publish_weights(remote.version, &weights)?;
+    }
+    let started = Instant::now();
+    let received = remote.broker.poll()?;
+    for r in received {
+        s.replay
+            .write()
+            .map_err(|_| crate::replay::PrefetchError::Poisoned)?
+            .add_episode(&r.episode)?;
+        let length = r.episode.len() as u64;
+        let steps = shared.steps.fetch_add(length, Ordering::Relaxed) + length;
+        s.counters.global_episode += 1;
+        s.counters.global_step = steps.min(s.config.train_steps());
+        remote.episodes += 1;
+        let fps = (length * s.config.action_repeat as u64) as f64 / r.info.seconds.max(1e-9);
+        s.log_episode(
+            r.info.episode_return,
+            length,
+            fps,
+            &format!("remote-{}", r.info.actor),
+        )?;
+    }
+    remote.ingest_seconds += started.elapsed().as_secs_f64();
+    let steps = shared.steps.load(Ordering::Relaxed);
+    let allowed = shared
+        .allowed
+        .load(Ordering::Relaxed)
+        .saturating_add(remote.episode_steps);
+    remote.broker.publish_limits(steps, allowed)?;
+    for note in remote.broker.take_notes() {
+        s.progress.note(&note);
+    }
+    Ok(())
+}
+
+/// Runs N local actors (and, with a broker, the remote ones) and the learner until
+/// `train_frames`.
+pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> {
     let mut eval_env = make_env(&s.config, s.config.save_gif)?;
     let mut eval_seed = Some(s.env_seed(EVAL_STREAM));
     let shared = Arc::new(Shared {
         replay: Arc::clone(&s.replay),
         steps: AtomicU64::new(s.counters.global_step),
-        allowed: AtomicU64::new(u64::MAX),
+        allowed: AtomicU64::new(0), // set by the learner's loop before actors may act
         stop: AtomicBool::new(false),
         board: Board {
             version: AtomicU64::new(0),
@@ -227,6 +326,16 @@ pub fn run(s: &mut Session) -> Result<(), TrainError> {
         handles.push(handle);
     }
     drop(tx);
+    let mut remote = match broker_url {
+        Some(url) => match open_remote(s, url) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                shared.stop.store(true, Ordering::Relaxed);
+                return Err(e);
+            }
+        },
+        None => None,
+    };
     let prefetcher = s.prefetcher();
     let result = (|| -> Result<(), TrainError> {
         let mut since_publish = 0u64;
@@ -237,6 +346,9 @@ pub fn run(s: &mut Session) -> Result<(), TrainError> {
         // Steps the actors may run beyond the learner's ratio before waiting.
         let slack = every * s.config.actors as u64;
         loop {
+            if let Some(r) = remote.as_mut() {
+                ingest(s, r, &shared)?;
+            }
             handle(s, &rx, &shared)?;
             let steps = shared.steps.load(Ordering::Relaxed).min(train_steps);
             s.counters.global_step = steps;
@@ -244,15 +356,28 @@ pub fn run(s: &mut Session) -> Result<(), TrainError> {
             if s.eval_due_crossing() {
                 s.evaluate(eval_env.as_mut(), eval_seed.take())?;
             }
-            s.checkpoint_if_due()?;
+            if let Some(r) = remote.as_mut() {
+                s.broker_cursor = Some(r.broker.cursor().clone());
+            }
+            if s.checkpoint_if_due()? {
+                if let (Some(r), Some(cursor)) = (remote.as_mut(), s.broker_cursor.as_ref()) {
+                    r.broker.trim_to(cursor)?;
+                }
+            }
             if steps >= train_steps {
                 break;
             }
             if ready_since.is_none() {
                 let replay_steps = s.replay.read().map(|r| r.steps_added()).unwrap_or(0);
-                if steps >= seed_steps && replay_steps >= seed_steps.max(s.config.nstep as u64 + 1)
-                {
+                let needed = seed_steps.max(s.config.nstep as u64 + 1);
+                if steps >= seed_steps && replay_steps >= needed {
                     ready_since = Some(steps);
+                } else {
+                    // Only the steps the first update needs; more would run ahead of the ratio.
+                    let more = needed.saturating_sub(replay_steps);
+                    shared
+                        .allowed
+                        .store(seed_steps.max(steps + more) + slack, Ordering::Relaxed);
                 }
             }
             let Some(start) = ready_since else {
@@ -275,6 +400,11 @@ pub fn run(s: &mut Session) -> Result<(), TrainError> {
                 since_publish += 1;
                 if since_publish >= s.config.actor_sync_every {
                     publish(&shared, &s.agent.policy)?;
+                    if let Some(r) = remote.as_mut() {
+                        r.version = s.counters.updates + 1;
+                        let weights = s.agent.policy.host_weights()?;
+                        r.broker.publish_weights(r.version, &weights)?;
+                    }
                     since_publish = 0;
                 }
             } else {
@@ -286,6 +416,21 @@ pub fn run(s: &mut Session) -> Result<(), TrainError> {
     shared.stop.store(true, Ordering::Relaxed);
     for h in handles {
         let _ = h.join();
+    }
+    if let Err(TrainError::Broker(e)) = result {
+        // The broker stayed unreachable: keep what was learnt, as for a failed actor.
+        s.counters.global_step = shared.steps.load(Ordering::Relaxed).min(train_steps);
+        return match s.checkpoint() {
+            Ok(()) => Err(TrainError::BrokerStopped {
+                message: e.to_string(),
+                frame: s.frame(),
+                dir: s.dir.clone(),
+            }),
+            Err(c) => {
+                s.progress.note(&format!("{e}"));
+                Err(c)
+            }
+        };
     }
     if let Err(TrainError::Actor { actor, message }) = result {
         // An actor's env failed (a worker that crashed or hangs): the learner and the replay
@@ -308,7 +453,19 @@ pub fn run(s: &mut Session) -> Result<(), TrainError> {
     handle(s, &rx, &shared)?;
     s.counters.global_step = shared.steps.load(Ordering::Relaxed).min(train_steps);
     s.final_eval(eval_env.as_mut(), eval_seed)?;
+    if let Some(r) = remote.as_mut() {
+        s.broker_cursor = Some(r.broker.cursor().clone());
+    }
     s.checkpoint()?;
+    if let Some(mut r) = remote {
+        r.broker.finish()?;
+        s.progress.note(&format!(
+            "broker: {} episodes from remote actors, {} messages dropped, ingest {:.1} ms per episode",
+            r.episodes,
+            r.broker.dropped(),
+            1e3 * r.ingest_seconds / r.episodes.max(1) as f64
+        ));
+    }
     s.join_gif_writer();
     s.progress.finish();
     Ok(())

@@ -90,6 +90,23 @@ pub enum TrainError {
         /// The run directory.
         dir: PathBuf,
     },
+    /// The broker failed (unreachable past its retry window, refused the login, ...).
+    #[error(transparent)]
+    Broker(#[from] crate::broker::BrokerError),
+    /// The broker stayed unreachable; the learner was checkpointed first.
+    #[error(
+        "{message}\nThe run stopped with a checkpoint at frame {frame}; once the broker is back, \
+         continue it with `trainer train --resume {} --broker URL`",
+        dir.display()
+    )]
+    BrokerStopped {
+        /// The broker's error.
+        message: String,
+        /// The frame of the checkpoint written.
+        frame: u64,
+        /// The run directory.
+        dir: std::path::PathBuf,
+    },
     /// An actor thread failed.
     #[error("actor {actor}: {message}")]
     Actor {

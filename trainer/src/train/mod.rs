@@ -2,7 +2,7 @@
 //! with the resolved config, CSV logs, a learning curve and an evaluation GIF; DrQ-v2's
 //! synchronous loop for one actor, N actor threads otherwise; checkpoints and resume.
 
-mod acting;
+pub(crate) mod acting;
 mod distributed;
 pub mod error;
 pub mod eval;
@@ -27,11 +27,22 @@ pub struct TrainOptions {
     pub resume: Option<PathBuf>,
     /// Show the progress bar (it hides itself when stderr is not a terminal).
     pub progress: bool,
+    /// Redis URL of a broker through which remote actors (`trainer actor`) feed the run.
+    pub broker: Option<String>,
 }
 
 /// Trains; returns the run directory.
 pub fn train(options: &TrainOptions) -> Result<PathBuf, TrainError> {
     let config = &options.config;
+    if config.actors == 0 && options.broker.is_none() {
+        return Err(crate::config::ConfigError::Value {
+            key: "actors",
+            reason: "0 local actors needs remote ones: pass --broker redis://HOST:PORT and start \
+                     `trainer actor --broker URL` where they should run"
+                .into(),
+        }
+        .into());
+    }
     // The training env of the synchronous loop doubles as the shape probe; with several
     // actors each builds its own on its thread, and this one only probes.
     let probe = make_env(config, false)?;
@@ -41,11 +52,11 @@ pub fn train(options: &TrainOptions) -> Result<PathBuf, TrainError> {
         probe.as_ref(),
         options.progress,
     )?;
-    if config.actors == 1 {
+    if config.actors == 1 && options.broker.is_none() {
         sync_loop::run(&mut session, probe)?;
     } else {
         drop(probe);
-        distributed::run(&mut session)?;
+        distributed::run(&mut session, options.broker.as_deref())?;
     }
     Ok(session.dir.clone())
 }

@@ -87,6 +87,8 @@ pub struct Session {
     pub progress: Progress,
     /// Update statistics since the last training row.
     pub metrics: MetricsAcc,
+    /// With remote actors: the learner's place in the broker's episode stream, checkpointed.
+    pub broker_cursor: Option<crate::broker::BrokerCursor>,
     last_eval_frame: Option<u64>,
     last_ckpt_frame: u64,
     train_log: CsvLog,
@@ -217,6 +219,8 @@ impl Session {
             config.mlp_precision,
             if config.actors == 1 {
                 "1 actor (synchronous)".to_string()
+            } else if config.actors == 0 {
+                "no local actors (remote ones through the broker)".to_string()
             } else {
                 format!("{} actors", config.actors)
             },
@@ -251,7 +255,9 @@ impl Session {
         let eval_points = CsvLog::read_returns(&dir.join(EVAL_CSV));
         let train_points = CsvLog::read_returns(&dir.join(TRAIN_CSV));
         let wall_base = counters.wall_seconds;
+        let broker_cursor = ckpt.as_ref().and_then(|c| c.state.broker.clone());
         Ok(Session {
+            broker_cursor,
             last_ckpt_frame: frame,
             resumed: ckpt.is_some(),
             config,
@@ -351,8 +357,14 @@ impl Session {
         Ok(())
     }
 
-    /// Logs a finished training episode.
-    pub fn log_episode(&mut self, ret: f64, length: u64, fps: f64) -> Result<(), TrainError> {
+    /// Logs a finished training episode collected by `actor` (`local-K`, `remote-K`).
+    pub fn log_episode(
+        &mut self,
+        ret: f64,
+        length: u64,
+        fps: f64,
+        actor: &str,
+    ) -> Result<(), TrainError> {
         let (critic_loss, actor_loss, mean_q) = self.metrics.take();
         let frame = self.frame();
         let row = Row {
@@ -369,6 +381,7 @@ impl Session {
             stddev: self.schedule.value(self.counters.global_step),
             updates: self.counters.updates,
             wall_s: self.wall(),
+            actor: actor.to_string(),
         };
         self.train_log.write(&row)?;
         self.train_points.push((frame, ret));
@@ -442,6 +455,7 @@ impl Session {
             stddev: self.schedule.value(self.counters.global_step),
             updates: self.counters.updates,
             wall_s: self.wall(),
+            actor: "learner".into(),
         };
         self.eval_log.write(&row)?;
         self.eval_points.push((frame, result.mean));
@@ -492,12 +506,14 @@ impl Session {
         Ok(())
     }
 
-    /// Writes a checkpoint if `checkpoint_every_frames` passed since the last one.
-    pub fn checkpoint_if_due(&mut self) -> Result<(), TrainError> {
+    /// Writes a checkpoint if `checkpoint_every_frames` passed since the last one; returns
+    /// whether it did.
+    pub fn checkpoint_if_due(&mut self) -> Result<bool, TrainError> {
         if self.frame() >= self.last_ckpt_frame + self.config.checkpoint_every_frames {
             self.checkpoint()?;
+            return Ok(true);
         }
-        Ok(())
+        Ok(false)
     }
 
     /// Writes a checkpoint (and the replay with `save_replay`) now.
@@ -518,6 +534,7 @@ impl Session {
             config_toml: self.config.to_toml(),
             last_eval_frame: self.last_eval_frame,
             has_replay: self.config.save_replay,
+            broker: self.broker_cursor.clone(),
         };
         checkpoint::save(
             &self.dir.join(CHECKPOINT_FILE),

@@ -75,7 +75,7 @@ pub fn run(s: &mut Session, mut env: Box<dyn AgentEnv>) -> Result<(), TrainError
             // Training frames per second: evaluation time inside the episode is left out.
             let seconds = ep_start.elapsed().as_secs_f64() - s.take_eval_seconds();
             let fps = (ep_len * s.config.action_repeat as u64) as f64 / seconds.max(1e-9);
-            s.log_episode(ep_return, ep_len, fps)?;
+            s.log_episode(ep_return, ep_len, fps, "local-0")?;
             s.actor_rngs[0] = rng.clone();
             // An evaluation due at this frame runs before the checkpoint, so a checkpoint holds
             // the return of the very weights it stores (`trainer export` writes it as metadata).

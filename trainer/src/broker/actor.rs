@@ -1,0 +1,370 @@
+//! `trainer actor --broker URL`: a remote actor. It joins a run from the broker alone (config,
+//! task and observation kind come from the learner), takes an actor id and its own seed stream,
+//! acts with the newest published weights, and sends each finished episode as one stream entry
+//! (so a kill mid-episode leaves nothing partial). It waits while the learner's rate limiter
+//! says the actors are ahead, and exits when the run finishes or the learner has been gone for
+//! the timeout.
+
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
+
+use tch::Device;
+
+use super::error::BrokerError;
+use super::keys::{meta, RunKeys, CURRENT_RUN, RUNS};
+use super::link::Link;
+use super::weights::decode_weights;
+use super::wire::{encode_episode, EpisodeInfo, RunShape, PROTOCOL_VERSION};
+use crate::agent::{AgentSpec, Policy};
+use crate::config::Config;
+use crate::env::make_env;
+use crate::replay::Episode;
+use crate::rng::Rng;
+use crate::train::acting::explore;
+use crate::train::TrainError;
+
+/// Seed streams of remote actors start here (local actors use 0..N, evaluation `u64::MAX`).
+pub const REMOTE_SEED_STREAMS: u64 = 1 << 32;
+/// How often the limits are polled while waiting, and weights checked while acting.
+const POLL: Duration = Duration::from_millis(50);
+const WEIGHTS_CHECK: Duration = Duration::from_secs(1);
+
+/// How a remote actor runs.
+#[derive(Debug, Clone)]
+pub struct ActorOptions {
+    /// The broker's URL.
+    pub url: String,
+    /// The run to join (default: the one most recently started on the broker).
+    pub run: Option<String>,
+    /// How long to wait for a learner that is not (or no longer) there before exiting; also
+    /// how long an unreachable broker is retried.
+    pub learner_timeout: Duration,
+    /// libtorch threads for acting.
+    pub threads: usize,
+}
+
+/// What a remote actor did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ActorSummary {
+    /// The run it joined.
+    pub run: String,
+    /// Its actor id.
+    pub actor: u64,
+    /// Episodes sent.
+    pub episodes: u64,
+}
+
+/// The run's view from an actor.
+struct Joined {
+    link: Link,
+    keys: RunKeys,
+    run: String,
+    timeout: Duration,
+}
+
+enum Gate {
+    /// Start an episode; this many steps were taken before it (by the learner or in the stream).
+    Go(u64),
+    Finished,
+}
+
+impl Joined {
+    fn join(
+        options: &ActorOptions,
+        log: &mut dyn FnMut(&str),
+    ) -> Result<(Joined, Config), TrainError> {
+        let mut link = Link::open(&options.url, options.learner_timeout)?;
+        let started = Instant::now();
+        let run = loop {
+            let (current, runs): (Option<String>, Vec<String>) = link
+                .call("looking up runs", |c| {
+                    redis::pipe().get(CURRENT_RUN).smembers(RUNS).query(c)
+                })?;
+            match (&options.run, current) {
+                (Some(want), _) if runs.contains(want) => break want.clone(),
+                (Some(want), _) if !runs.is_empty() => {
+                    return Err(BrokerError::NoRun(format!(
+                        "no run {want:?} on the broker {}; its runs: {}",
+                        link.url(),
+                        runs.join(", ")
+                    ))
+                    .into())
+                }
+                (None, Some(current)) => break current,
+                _ => {}
+            }
+            if started.elapsed() >= options.learner_timeout {
+                return Err(BrokerError::NoRun(format!(
+                    "no run was published on the broker {} within {:.0} s; start the learner \
+                     with `trainer train --broker URL ...` first",
+                    link.url(),
+                    options.learner_timeout.as_secs_f64()
+                ))
+                .into());
+            }
+            if started.elapsed() < POLL * 2 {
+                log(&format!(
+                    "waiting for a learner to publish a run on {}",
+                    link.url()
+                ));
+            }
+            std::thread::sleep(POLL * 4);
+        };
+        let keys = RunKeys::new(&run);
+        let fields: HashMap<String, String> = link.call("reading the run", |c| {
+            redis::cmd("HGETALL").arg(keys.meta()).query(c)
+        })?;
+        let bad = |reason: String| BrokerError::Run {
+            run: run.clone(),
+            reason,
+        };
+        let protocol = fields
+            .get(meta::PROTOCOL)
+            .ok_or_else(|| bad("no description (meta) on the broker".into()))?;
+        if protocol != &PROTOCOL_VERSION.to_string() {
+            return Err(bad(format!(
+                "protocol version {protocol}, this build speaks {PROTOCOL_VERSION}: run the same d3rq version on every machine"
+            ))
+            .into());
+        }
+        let toml = fields
+            .get(meta::CONFIG)
+            .ok_or_else(|| bad("no config".into()))?;
+        let config = Config::from_toml_str(toml, &format!("the config of run {run}"))?;
+        Ok((
+            Joined {
+                link,
+                keys,
+                run,
+                timeout: options.learner_timeout,
+            },
+            config,
+        ))
+    }
+
+    /// Waits until the learner lets actors start an episode, or the run is over.
+    fn gate(&mut self) -> Result<Gate, TrainError> {
+        let mut gone_since: Option<Instant> = None;
+        loop {
+            let keys = self.keys.clone();
+            type Reply = (
+                Option<String>,
+                Option<u64>,
+                Option<u64>,
+                Option<u64>,
+                Option<u64>,
+                bool,
+            );
+            let (state, steps, remote, allowed, sent, alive): Reply =
+                self.link.call("reading the rate limits", |c| {
+                    redis::pipe()
+                        .hget(keys.meta(), meta::STATE)
+                        .hget(keys.limits(), "steps")
+                        .hget(keys.limits(), "remote")
+                        .hget(keys.limits(), "allowed")
+                        .get(keys.sent_steps())
+                        .exists(keys.alive())
+                        .query(c)
+                })?;
+            if state.as_deref() == Some(meta::FINISHED) {
+                return Ok(Gate::Finished);
+            }
+            if alive {
+                gone_since = None;
+                if let (Some(steps), Some(allowed)) = (steps, allowed) {
+                    // Episodes sent but not yet taken in count against the bound too.
+                    let in_stream = sent.unwrap_or(0).saturating_sub(remote.unwrap_or(0));
+                    if steps + in_stream < allowed {
+                        return Ok(Gate::Go(steps + in_stream));
+                    }
+                }
+            } else {
+                let since = *gone_since.get_or_insert_with(Instant::now);
+                if since.elapsed() >= self.timeout {
+                    return Err(BrokerError::LearnerGone {
+                        run: self.run.clone(),
+                        waited: since.elapsed(),
+                    }
+                    .into());
+                }
+            }
+            std::thread::sleep(POLL);
+        }
+    }
+
+    /// The published weights if newer than `have`.
+    fn newer_weights(
+        &mut self,
+        have: u64,
+    ) -> Result<Option<(u64, crate::agent::HostWeights)>, TrainError> {
+        let key = self.keys.weights();
+        let version: Option<u64> = self.link.call("reading the weights version", |c| {
+            redis::cmd("HGET").arg(&key).arg("version").query(c)
+        })?;
+        if version.is_none_or(|v| v <= have) {
+            return Ok(None);
+        }
+        let blob: Option<Vec<u8>> = self.link.call("reading weights", |c| {
+            redis::cmd("HGET").arg(&key).arg("blob").query(c)
+        })?;
+        let Some(blob) = blob else { return Ok(None) };
+        Ok(Some(decode_weights(&blob).map_err(BrokerError::from)?))
+    }
+
+    /// Sends an episode of `steps` steps and counts them, in one transaction.
+    fn send(&mut self, message: &[u8], steps: u64) -> Result<(), TrainError> {
+        let keys = self.keys.clone();
+        self.link.call("sending an episode", |c| {
+            redis::pipe()
+                .atomic()
+                .cmd("XADD")
+                .arg(keys.episodes())
+                .arg("*")
+                .arg("e")
+                .arg(message)
+                .ignore()
+                .incr(keys.sent_steps(), steps)
+                .ignore()
+                .query::<()>(c)
+        })?;
+        Ok(())
+    }
+}
+
+/// A random id for this process (episodes are told apart by it and their counter).
+fn instance_id() -> u64 {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0);
+    Rng::new(nanos ^ (u64::from(std::process::id()) << 32)).next_u64()
+}
+
+/// Joins a run on the broker and acts until it finishes. `log` receives one line per event.
+pub fn run_actor(
+    options: &ActorOptions,
+    log: &mut dyn FnMut(&str),
+) -> Result<ActorSummary, TrainError> {
+    let (mut joined, config) = Joined::join(options, log)?;
+    let key = joined.keys.next_actor();
+    let actor: u64 = joined.link.call("taking an actor id", |c| {
+        redis::cmd("INCR").arg(&key).query(c)
+    })?;
+    let instance = instance_id();
+    tch::set_num_threads(options.threads.max(1) as i32);
+    let mut env = make_env(&config, false)?;
+    let action_dim = env.action_dim();
+    let shape = RunShape {
+        run: joined.run.clone(),
+        task: config.task.clone(),
+        layout: env.replay_layout(),
+        action_dim,
+    };
+    let mut spec = AgentSpec::from_config(&config, env.obs_shape(), action_dim);
+    spec.channels_last = false; // single observations: NCHW is as fast and simpler
+    let mut policy = Policy::new(spec, Device::Cpu);
+    let schedule = config.schedule()?;
+    let seed_steps = config.seed_steps();
+    let mut rng = Rng::for_stream(config.seed, REMOTE_SEED_STREAMS + actor);
+    let mut first_seed = Some(rng.next_u64() as u32);
+    let mut version = 0u64;
+    let mut episode = Episode::new(shape.layout, action_dim);
+    let mut sent = 0u64;
+    log(&format!(
+        "actor {actor} joined run {} on {} ({} {:?})",
+        joined.run,
+        joined.link.url(),
+        config.task,
+        config.obs
+    ));
+    loop {
+        for note in joined.link.take_notes() {
+            log(&note);
+        }
+        let received = match joined.gate()? {
+            Gate::Go(steps) => steps,
+            Gate::Finished => {
+                log(&format!(
+                    "run {} finished; actor {actor} sent {sent} episodes",
+                    joined.run
+                ));
+                return Ok(ActorSummary {
+                    run: joined.run,
+                    actor,
+                    episodes: sent,
+                });
+            }
+        };
+        if let Some((v, w)) = joined.newer_weights(version)? {
+            policy.load_host_weights(&w)?;
+            version = v;
+        }
+        if received >= seed_steps && version == 0 {
+            // Past the seed phase, acting needs the learner's weights; they follow shortly.
+            std::thread::sleep(POLL);
+            continue;
+        }
+        let started = Instant::now();
+        let mut checked = Instant::now();
+        env.reset(first_seed.take())?;
+        episode.start(env.replay_obs())?;
+        let mut ret = 0.0f64;
+        let mut t = 0u64;
+        loop {
+            let step = received + t;
+            if checked.elapsed() >= WEIGHTS_CHECK {
+                checked = Instant::now();
+                if let Some((v, w)) = joined.newer_weights(version)? {
+                    policy.load_host_weights(&w)?;
+                    version = v;
+                }
+            }
+            let mean = if step >= seed_steps && version > 0 {
+                Some(policy.act_mean_host(env.observation())?)
+            } else {
+                None
+            };
+            let action = explore(
+                mean.as_deref(),
+                action_dim,
+                step,
+                seed_steps,
+                schedule.value(step),
+                &mut rng,
+            );
+            t += 1;
+            let last = match env.step(&action) {
+                Ok(out) => {
+                    episode.push(&action, out.reward, out.discount, env.replay_obs())?;
+                    ret += out.reward as f64;
+                    out.last
+                }
+                Err(e) if e.is_physics() => true,
+                Err(e) => return Err(e.into()),
+            };
+            if last {
+                break;
+            }
+        }
+        if episode.is_empty() {
+            continue;
+        }
+        sent += 1;
+        let info = EpisodeInfo {
+            actor,
+            instance,
+            seq: sent,
+            episode_return: ret,
+            seconds: started.elapsed().as_secs_f64(),
+            weights_version: version,
+        };
+        let message = encode_episode(&shape, &episode, info);
+        joined.send(&message, episode.len() as u64)?;
+        log(&format!(
+            "actor {actor}: episode {sent} return {ret:.1} ({} steps, {:.1} s, weights v{version}, {:.2} MB sent)",
+            episode.len(),
+            started.elapsed().as_secs_f64(),
+            message.len() as f64 / 1e6
+        ));
+    }
+}

@@ -1,0 +1,321 @@
+//! The learner's side of the broker: it publishes the run (config, shapes), its heartbeat, the
+//! rate limiter's bounds and the policy weights, and reads whole episodes from the run's stream,
+//! dropping (with the reason) anything that is not this run's, and any episode seen before.
+//! The stream cursor and the episodes seen are checkpointed ([`BrokerCursor`]), so a resumed
+//! learner continues after the last episode its checkpoint holds: nothing lost, nothing read twice.
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+use redis::streams::StreamReadReply;
+use redis::Value;
+use serde::{Deserialize, Serialize};
+
+use super::error::BrokerError;
+use super::keys::{meta, RunKeys, CURRENT_RUN, RUNS};
+use super::link::Link;
+use super::weights::encode_weights;
+use super::wire::{decode_episode, EpisodeInfo, RunShape, PROTOCOL_VERSION};
+use crate::agent::HostWeights;
+use crate::replay::Episode;
+
+/// How long the learner's heartbeat key lives without renewal; actors treat its absence as
+/// "learner not running".
+const ALIVE_MS: u64 = 15_000;
+/// How often the learner renews it (and republishes the run, which restores a broker that
+/// restarted empty).
+const HEARTBEAT: Duration = Duration::from_secs(1);
+/// How often the stream is polled.
+const POLL: Duration = Duration::from_millis(20);
+/// Episodes read per poll (a pixel episode is a few MB).
+const READ_COUNT: usize = 16;
+/// How long the learner keeps retrying an unreachable broker before it stops with a checkpoint.
+pub const LEARNER_RETRY: Duration = Duration::from_secs(300);
+
+/// Where the learner is in the run's episode stream, checkpointed with the run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct BrokerCursor {
+    /// The run id on the broker.
+    pub run: String,
+    /// Id of the last stream entry consumed (`0` before the first).
+    pub last_id: String,
+    /// Per actor process (instance, hex), the last episode counter taken.
+    pub seen: BTreeMap<String, u64>,
+    /// Highest actor id handed out, restored on a broker that lost its data.
+    pub max_actor: u64,
+    /// Steps of the remote episodes taken.
+    #[serde(default)]
+    pub received_steps: u64,
+}
+
+/// An episode taken from the broker.
+#[derive(Debug)]
+pub struct Received {
+    /// The episode, whole.
+    pub episode: Episode,
+    /// Who collected it.
+    pub info: EpisodeInfo,
+}
+
+/// The learner's connection to its run on the broker.
+pub struct LearnerBroker {
+    link: Link,
+    keys: RunKeys,
+    shape: RunShape,
+    config_toml: String,
+    cursor: BrokerCursor,
+    last_heartbeat: Option<Instant>,
+    last_poll: Option<Instant>,
+    last_limits: Option<(u64, u64)>,
+    notes: Vec<String>,
+    dropped: u64,
+}
+
+impl LearnerBroker {
+    /// Connects to `url` and publishes run `shape` (its config as `config_toml`); `cursor`
+    /// continues a resumed run's stream.
+    pub fn open(
+        url: &str,
+        shape: RunShape,
+        config_toml: String,
+        cursor: Option<BrokerCursor>,
+    ) -> Result<Self, BrokerError> {
+        let link = Link::open(url, LEARNER_RETRY)?;
+        let cursor = cursor.unwrap_or_else(|| BrokerCursor {
+            run: shape.run.clone(),
+            last_id: "0".into(),
+            ..Default::default()
+        });
+        let mut broker = LearnerBroker {
+            link,
+            keys: RunKeys::new(&shape.run),
+            shape,
+            config_toml,
+            cursor,
+            last_heartbeat: None,
+            last_poll: None,
+            last_limits: None,
+            notes: Vec::new(),
+            dropped: 0,
+        };
+        broker.heartbeat()?;
+        Ok(broker)
+    }
+
+    /// The run id.
+    pub fn run(&self) -> &str {
+        &self.shape.run
+    }
+
+    /// The URL, password hidden.
+    pub fn url(&self) -> &str {
+        self.link.url()
+    }
+
+    /// The cursor to checkpoint.
+    pub fn cursor(&self) -> &BrokerCursor {
+        &self.cursor
+    }
+
+    /// Episodes dropped so far (wrong run or shape, corrupt, duplicates).
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    /// Messages for the run's log (connection lost or regained, dropped episodes).
+    pub fn take_notes(&mut self) -> Vec<String> {
+        let mut notes = self.link.take_notes();
+        notes.append(&mut self.notes);
+        notes
+    }
+
+    /// Republishes the run and renews the heartbeat if one is due; returns whether the broker
+    /// has no weights for the run (a restarted broker): publish them again then.
+    pub fn heartbeat_if_due(&mut self) -> Result<bool, BrokerError> {
+        if self.last_heartbeat.is_some_and(|t| t.elapsed() < HEARTBEAT) {
+            return Ok(false);
+        }
+        self.heartbeat()
+    }
+
+    fn heartbeat(&mut self) -> Result<bool, BrokerError> {
+        let keys = self.keys.clone();
+        let run = self.shape.run.clone();
+        let fields = [
+            (meta::PROTOCOL, PROTOCOL_VERSION.to_string()),
+            (meta::CONFIG, self.config_toml.clone()),
+            (meta::STATE, meta::RUNNING.to_string()),
+        ];
+        let max_actor = self.cursor.max_actor;
+        let received = self.cursor.received_steps;
+        let (next_actor, weights): (Option<u64>, u64) =
+            self.link.call("publishing the run", |c| {
+                let mut p = redis::pipe();
+                p.atomic()
+                    .hset_multiple(keys.meta(), &fields)
+                    .ignore()
+                    .cmd("SET")
+                    .arg(keys.alive())
+                    .arg(1)
+                    .arg("PX")
+                    .arg(ALIVE_MS)
+                    .ignore()
+                    .sadd(RUNS, &run)
+                    .ignore()
+                    .set(CURRENT_RUN, &run)
+                    .ignore()
+                    .cmd("SET")
+                    .arg(keys.next_actor())
+                    .arg(max_actor)
+                    .arg("NX")
+                    .ignore()
+                    .get(keys.next_actor())
+                    .cmd("SET")
+                    .arg(keys.sent_steps())
+                    .arg(received)
+                    .arg("NX")
+                    .ignore()
+                    .exists(keys.weights());
+                p.query(c)
+            })?;
+        self.cursor.max_actor = self.cursor.max_actor.max(next_actor.unwrap_or(0));
+        self.last_heartbeat = Some(Instant::now());
+        // The limits go out again with the next publish (a restarted broker has none).
+        self.last_limits = None;
+        Ok(weights == 0)
+    }
+
+    /// Publishes the rate limiter's state: `steps` taken in so far (local and remote) and the
+    /// bound `allowed`: an actor may start an episode while `steps` plus the remote steps still
+    /// in the stream are below it.
+    pub fn publish_limits(&mut self, steps: u64, allowed: u64) -> Result<(), BrokerError> {
+        if self.last_limits == Some((steps, allowed)) {
+            return Ok(());
+        }
+        let key = self.keys.limits();
+        let remote = self.cursor.received_steps;
+        self.link.call("publishing the rate limits", |c| {
+            redis::cmd("HSET")
+                .arg(&key)
+                .arg("steps")
+                .arg(steps)
+                .arg("remote")
+                .arg(remote)
+                .arg("allowed")
+                .arg(allowed)
+                .query::<()>(c)
+        })?;
+        self.last_limits = Some((steps, allowed));
+        Ok(())
+    }
+
+    /// Publishes policy weights as `version`.
+    pub fn publish_weights(
+        &mut self,
+        version: u64,
+        weights: &HostWeights,
+    ) -> Result<(), BrokerError> {
+        let blob = encode_weights(version, weights);
+        let key = self.keys.weights();
+        self.link.call("publishing weights", |c| {
+            redis::cmd("HSET")
+                .arg(&key)
+                .arg("version")
+                .arg(version)
+                .arg("blob")
+                .arg(&blob)
+                .query::<()>(c)
+        })
+    }
+
+    /// The episodes that arrived since the last poll (none if polled less than 20 ms ago).
+    pub fn poll(&mut self) -> Result<Vec<Received>, BrokerError> {
+        if self.last_poll.is_some_and(|t| t.elapsed() < POLL) {
+            return Ok(Vec::new());
+        }
+        self.last_poll = Some(Instant::now());
+        let key = self.keys.episodes();
+        let from = self.cursor.last_id.clone();
+        let reply: Option<StreamReadReply> = self.link.call("reading episodes", |c| {
+            redis::cmd("XREAD")
+                .arg("COUNT")
+                .arg(READ_COUNT)
+                .arg("STREAMS")
+                .arg(&key)
+                .arg(&from)
+                .query(c)
+        })?;
+        let mut out = Vec::new();
+        for entry in reply.into_iter().flat_map(|r| r.keys).flat_map(|k| k.ids) {
+            self.cursor.last_id = entry.id.clone();
+            let bytes = match entry.map.get("e") {
+                Some(Value::BulkString(b)) => b.as_slice(),
+                _ => {
+                    self.drop_entry(&entry.id, "no episode field");
+                    continue;
+                }
+            };
+            match decode_episode(&self.shape, bytes) {
+                Ok((episode, info)) => {
+                    let instance = format!("{:016x}", info.instance);
+                    let last = self.cursor.seen.get(&instance).copied().unwrap_or(0);
+                    if info.seq <= last {
+                        // Its steps were counted as sent twice: count them as taken.
+                        self.cursor.received_steps += episode.len() as u64;
+                        self.drop_entry(
+                            &entry.id,
+                            &format!(
+                                "actor {} sent episode {} again (a resend after a reconnect)",
+                                info.actor, info.seq
+                            ),
+                        );
+                        continue;
+                    }
+                    self.cursor.seen.insert(instance, info.seq);
+                    self.cursor.received_steps += episode.len() as u64;
+                    self.cursor.max_actor = self.cursor.max_actor.max(info.actor);
+                    out.push(Received { episode, info });
+                }
+                Err(e) => self.drop_entry(&entry.id, &e.to_string()),
+            }
+        }
+        Ok(out)
+    }
+
+    fn drop_entry(&mut self, id: &str, reason: &str) {
+        self.dropped += 1;
+        self.notes
+            .push(format!("dropped broker message {id}: {reason}"));
+    }
+
+    /// Deletes the stream entries up to `cursor` (call after `cursor` was checkpointed: a
+    /// resume never needs them again).
+    pub fn trim_to(&mut self, cursor: &BrokerCursor) -> Result<(), BrokerError> {
+        let key = self.keys.episodes();
+        let id = cursor.last_id.clone();
+        if id == "0" {
+            return Ok(());
+        }
+        // MINID keeps entries ≥ id; the one at id is skipped by the next read anyway.
+        self.link.call("trimming the episode stream", |c| {
+            redis::cmd("XTRIM")
+                .arg(&key)
+                .arg("MINID")
+                .arg(&id)
+                .query::<u64>(c)
+        })?;
+        Ok(())
+    }
+
+    /// Marks the run finished: actors exit.
+    pub fn finish(&mut self) -> Result<(), BrokerError> {
+        let key = self.keys.meta();
+        self.link.call("marking the run finished", |c| {
+            redis::cmd("HSET")
+                .arg(&key)
+                .arg(meta::STATE)
+                .arg(meta::FINISHED)
+                .query::<()>(c)
+        })
+    }
+}

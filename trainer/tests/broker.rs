@@ -1,0 +1,340 @@
+//! Remote actors through a real Redis (`redis-server` started by each test on a free loopback
+//! port): frames arrive byte-identical, a learner and two `trainer actor` processes survive a
+//! killed actor, a late one and a broker restart, and actors leave cleanly when the learner is
+//! gone or the password is wrong.
+
+mod common;
+
+use std::path::Path;
+use std::process::{Child, Stdio};
+use std::time::{Duration, Instant};
+
+use common::redis_server::RedisServer;
+use common::{column, read_csv, scratch, trainer};
+use toml::Table;
+use trainer::broker::actor::REMOTE_SEED_STREAMS;
+use trainer::broker::{LearnerBroker, RunShape};
+use trainer::config::{Config, UserLayers};
+use trainer::env::make_env;
+use trainer::replay::ObsRef;
+use trainer::rng::Rng;
+
+fn config(sets: &[&str]) -> Config {
+    Config::resolve(&UserLayers {
+        file: None,
+        sets: sets.iter().map(|s| s.to_string()).collect(),
+        flags: Table::new(),
+    })
+    .unwrap()
+}
+
+fn actor(url: &str, log: &Path, extra: &[&str]) -> Child {
+    trainer()
+        .args(["actor", "--broker", url, "--learner-timeout", "60"])
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(log).unwrap())
+        .spawn()
+        .expect("trainer actor starts")
+}
+
+fn wait_exit(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status;
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            panic!("process did not exit within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn pixel_frames_arrive_byte_identical() {
+    let server = RedisServer::start("pixels", None);
+    let config = config(&[
+        "task=cartpole_balance",
+        "obs=pixels",
+        "seed=7",
+        "save_gif=false",
+    ]);
+    let env = make_env(&config, false).unwrap();
+    let shape = RunShape {
+        run: "cartpole_balance/test_s7".into(),
+        task: config.task.clone(),
+        layout: env.replay_layout(),
+        action_dim: env.action_dim(),
+    };
+    drop(env);
+    let mut learner = LearnerBroker::open(&server.url(), shape, config.to_toml(), None).unwrap();
+    // Seed phase: the actor acts uniformly at random and needs no weights.
+    learner.publish_limits(0, u64::MAX).unwrap();
+    let dir = scratch("broker-pixels");
+    let mut child = actor(&server.url(), &dir.join("actor.log"), &[]);
+    let start = Instant::now();
+    let received = loop {
+        learner.heartbeat_if_due().unwrap();
+        let mut got = learner.poll().unwrap();
+        if !got.is_empty() {
+            break got.remove(0);
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(300),
+            "no episode arrived"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    learner.finish().unwrap();
+    assert!(wait_exit(&mut child, Duration::from_secs(120)).success());
+    assert_eq!(received.info.actor, 1);
+    assert_eq!(learner.dropped(), 0);
+
+    // Replay the actor's episode here from its seed and actions: every frame must be the
+    // one that crossed the wire.
+    let mut env = make_env(&config, false).unwrap();
+    let seed = Rng::for_stream(config.seed, REMOTE_SEED_STREAMS + received.info.actor).next_u64();
+    env.reset(Some(seed as u32)).unwrap();
+    let e = &received.episode;
+    let n = 3 * 84 * 84;
+    let a = env.action_dim();
+    assert_eq!(e.frames().len(), (e.len() + 1) * n);
+    let frame = |obs: ObsRef<'_>| match obs {
+        ObsRef::Frame(f) => f.to_vec(),
+        ObsRef::State(_) => panic!("pixel env"),
+    };
+    assert!(
+        frame(env.replay_obs()) == e.frames()[..n],
+        "reset frame differs"
+    );
+    let mut ret = 0.0;
+    for t in 0..e.len() {
+        let out = env.step(&e.actions()[t * a..(t + 1) * a]).unwrap();
+        ret += out.reward as f64;
+        assert_eq!(out.reward, e.rewards()[t], "reward at step {t}");
+        assert!(
+            frame(env.replay_obs()) == e.frames()[(t + 1) * n..(t + 2) * n],
+            "frame {} differs",
+            t + 1
+        );
+    }
+    assert!((ret - received.info.episode_return).abs() < 1e-3);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn actors_leave_when_the_learner_is_gone_and_a_wrong_password_is_refused() {
+    let server = RedisServer::start("gone", Some("s3cret"));
+    let config = config(&["task=cartpole_balance", "obs=state"]);
+    let shape = RunShape {
+        run: "cartpole_balance/gone_s1".into(),
+        task: config.task.clone(),
+        layout: trainer::replay::ObsLayout::State { dim: 5 },
+        action_dim: 1,
+    };
+    let mut learner = LearnerBroker::open(&server.url(), shape, config.to_toml(), None).unwrap();
+    learner.publish_limits(0, 0).unwrap(); // the actor must wait
+    let dir = scratch("broker-gone");
+    let log = dir.join("actor.log");
+    let mut child = trainer()
+        .args(["actor", "--broker", &server.url(), "--learner-timeout", "1"])
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    // The learner's heartbeat expiring, without waiting for it.
+    redis::cmd("DEL")
+        .arg("d3rq:run:cartpole_balance/gone_s1:alive")
+        .exec(&mut server.connection())
+        .unwrap();
+    let status = wait_exit(&mut child, Duration::from_secs(60));
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(!status.success(), "{text}");
+    assert!(
+        text.contains("has not been seen for") && text.contains("cartpole_balance/gone_s1"),
+        "{text}"
+    );
+    assert!(
+        !text.contains("s3cret"),
+        "the password is not printed: {text}"
+    );
+
+    let wrong = server.url().replace("s3cret", "wrong");
+    let out = trainer()
+        .args(["actor", "--broker", &wrong, "--learner-timeout", "5"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        text.contains("refused the login") && text.contains("***"),
+        "{text}"
+    );
+    assert!(
+        !text.contains("wrong@"),
+        "the password is not printed: {text}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+fn train_rows(runs: &Path) -> usize {
+    common::only_run(runs, "cartpole_balance")
+        .map(|d| d.join("train.csv"))
+        .filter(|p| p.exists())
+        .map(|p| read_csv(&p).1.len())
+        .unwrap_or(0)
+}
+
+fn wait_rows(runs: &Path, rows: usize, learner: &mut Child) {
+    let start = Instant::now();
+    while train_rows(runs) < rows {
+        assert!(
+            learner.try_wait().unwrap().is_none(),
+            "the learner stopped early"
+        );
+        assert!(
+            start.elapsed() < Duration::from_secs(600),
+            "stuck below {rows} episodes"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+#[test]
+fn a_learner_and_remote_actors_survive_a_killed_actor_and_a_broker_restart() {
+    let mut server = RedisServer::start("faults", Some("pw"));
+    let runs = scratch("broker-faults");
+    let url = server.url();
+    let learner_log = runs.join("learner.log");
+    let mut learner = trainer()
+        .args(["train", "--task", "cartpole_balance", "--obs", "state"])
+        .args([
+            "--frames",
+            "16000",
+            "--actors",
+            "0",
+            "--broker",
+            &url,
+            "--no-progress",
+        ])
+        .arg("--runs-dir")
+        .arg(&runs)
+        .args([
+            "--set",
+            "seed_frames=2000",
+            "--set",
+            "eval_every_frames=8000",
+        ])
+        .args(["--set", "eval_episodes=1", "--set", "batch_size=32"])
+        .args(["--set", "hidden_dim=64", "--set", "save_gif=false"])
+        .args([
+            "--set",
+            "replay_capacity=20000",
+            "--set",
+            "actor_sync_every=5",
+        ])
+        .args(["--set", "checkpoint_every_frames=4000"])
+        .stdout(Stdio::piped())
+        .stderr(std::fs::File::create(&learner_log).unwrap())
+        .spawn()
+        .unwrap();
+    let mut a = actor(&url, &runs.join("a.log"), &[]);
+    let mut b = actor(&url, &runs.join("b.log"), &[]);
+    wait_rows(&runs, 2, &mut learner);
+    a.kill().unwrap(); // SIGKILL, whatever it was doing
+    a.wait().unwrap();
+    let mut c = actor(&url, &runs.join("c.log"), &[]);
+    // A stranger's message in the run's stream is dropped with its reason.
+    let run = std::fs::read_to_string(&learner_log)
+        .unwrap()
+        .lines()
+        .find_map(|l| {
+            let run = l.split(": run ").nth(1)?.split(" — ").next()?;
+            run.starts_with("cartpole_balance/")
+                .then(|| run.to_string())
+        })
+        .expect("the learner names its broker run");
+    redis::cmd("XADD")
+        .arg(format!("d3rq:run:{run}:episodes"))
+        .arg("*")
+        .arg("e")
+        .arg(b"not an episode".as_slice())
+        .exec(&mut server.connection())
+        .unwrap();
+    wait_rows(&runs, 6, &mut learner);
+    let before_restart = train_rows(&runs);
+    server.restart();
+    let status = wait_exit(&mut learner, Duration::from_secs(900));
+    let log = std::fs::read_to_string(&learner_log).unwrap();
+    assert!(status.success(), "learner failed:\n{log}");
+    for child in [&mut b, &mut c] {
+        assert!(wait_exit(child, Duration::from_secs(120)).success());
+    }
+    assert!(log.contains("reconnected after"), "{log}");
+    assert!(log.contains("not a d3rq episode message"), "{log}");
+    assert!(!log.contains(":pw@"), "the password is not printed");
+
+    let dir = common::only_run(&runs, "cartpole_balance").unwrap();
+    let (h, rows) = read_csv(&dir.join("train.csv"));
+    assert!(
+        rows.len() > before_restart,
+        "episodes after the broker restart"
+    );
+    let actors: std::collections::BTreeSet<String> = rows
+        .iter()
+        .map(|r| r[h.iter().position(|c| c == "actor").unwrap()].clone())
+        .collect();
+    assert!(
+        actors.len() >= 2 && actors.iter().all(|a| a.starts_with("remote-")),
+        "{actors:?}"
+    );
+    // Whole episodes, each counted once: every one is 500 steps, and the step column grows by
+    // exactly that per row (until the run's end caps it).
+    let lengths = column(&h, &rows, "episode_length");
+    assert!(lengths.iter().all(|&l| l == 500.0), "{lengths:?}");
+    let steps = column(&h, &rows, "step");
+    for (k, w) in steps.windows(2).enumerate() {
+        assert!(
+            w[1] == (w[0] + 500.0).min(8000.0),
+            "row {}: steps {} then {}",
+            k + 1,
+            w[0],
+            w[1]
+        );
+    }
+    let returns = column(&h, &rows, "episode_return");
+    let distinct: std::collections::BTreeSet<u64> = returns.iter().map(|r| r.to_bits()).collect();
+    assert_eq!(
+        distinct.len(),
+        returns.len(),
+        "an episode appears twice: {returns:?}"
+    );
+    let ckpt = trainer::checkpoint::load(&dir.join("checkpoint.d3rq"))
+        .unwrap()
+        .state;
+    assert_eq!(ckpt.counters.global_step, 8000);
+    assert_eq!(ckpt.counters.global_episode as usize, rows.len());
+    assert!(ckpt.broker.is_some_and(|c| c.run == run));
+    // The update-to-data ratio, one update per 2 steps from when the replay first held the
+    // seed steps (step 1000): never ahead of it at any episode...
+    let updates = column(&h, &rows, "updates");
+    for (u, s) in updates.iter().zip(&steps) {
+        assert!(
+            *u <= ((s - 1000.0).max(0.0) / 2.0).floor() + 1.0,
+            "{u} updates at step {s}"
+        );
+    }
+    // ...and never far behind: an actor starts an episode only while the steps in hand are
+    // below the learner's bound plus one episode, so with two actors the learner lags by at
+    // most 1500 steps, and the ratio may start as late as step 1500.
+    let updates = ckpt.counters.updates;
+    assert!(
+        (2500..=3501).contains(&updates),
+        "{updates} updates for 8000 steps"
+    );
+    let evals = read_csv(&dir.join("eval.csv")).1;
+    assert!(evals.len() >= 2, "evaluations on the learner");
+    std::fs::remove_dir_all(&runs).unwrap();
+}
