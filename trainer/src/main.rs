@@ -28,6 +28,9 @@ enum Command {
     /// Time one full update (batch 256, pixels by default) per compute variant, optionally
     /// against PyTorch in the same run.
     BenchUpdate(cli::bench_update::BenchArgs),
+    /// What remote actors cost: bytes per episode on the wire, zstd ratio, encode/decode,
+    /// episodes/s through a broker and the learner's ingest time per episode.
+    BenchBroker(cli::bench_broker::BenchBrokerArgs),
     /// Where one pixel update's time goes: its phases, each encoder layer alone, and this
     /// CPU's matmul peaks, in one run.
     ProfileUpdate(cli::profile_update::ProfileArgs),
@@ -84,6 +87,7 @@ fn main() -> Result<()> {
         }
         Command::BenchUpdate(args) => cli::bench_update::run(args)?,
         Command::ProfileUpdate(args) => cli::profile_update::run(args)?,
+        Command::BenchBroker(args) => cli::bench_broker::run(args)?,
         Command::Export(args) => cli::export_cmd::run(args)?,
         Command::Compare(args) => cli::compare_cmd::run(args)?,
         Command::PrecisionCheck(args) => cli::precision_check::run(args)?,

@@ -179,6 +179,30 @@ fn actors_leave_when_the_learner_is_gone_and_a_wrong_password_is_refused() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// Every episode in a run's train.csv whole (500 steps) and counted once: the step column
+/// grows by exactly 500 per row until the run's `last_step` caps it, and no return repeats.
+fn assert_whole_episodes_counted_once(h: &[String], rows: &[Vec<String>], last_step: f64) {
+    let lengths = column(h, rows, "episode_length");
+    assert!(lengths.iter().all(|&l| l == 500.0), "{lengths:?}");
+    let steps = column(h, rows, "step");
+    for (k, w) in steps.windows(2).enumerate() {
+        assert!(
+            w[1] == (w[0] + 500.0).min(last_step),
+            "row {}: steps {} then {}",
+            k + 1,
+            w[0],
+            w[1]
+        );
+    }
+    let returns = column(h, rows, "episode_return");
+    let distinct: std::collections::BTreeSet<u64> = returns.iter().map(|r| r.to_bits()).collect();
+    assert_eq!(
+        distinct.len(),
+        returns.len(),
+        "an episode appears twice: {returns:?}"
+    );
+}
+
 fn train_rows(runs: &Path) -> usize {
     common::only_run(runs, "cartpole_balance")
         .map(|d| d.join("train.csv"))
@@ -290,27 +314,8 @@ fn a_learner_and_remote_actors_survive_a_killed_actor_and_a_broker_restart() {
         actors.len() >= 2 && actors.iter().all(|a| a.starts_with("remote-")),
         "{actors:?}"
     );
-    // Whole episodes, each counted once: every one is 500 steps, and the step column grows by
-    // exactly that per row (until the run's end caps it).
-    let lengths = column(&h, &rows, "episode_length");
-    assert!(lengths.iter().all(|&l| l == 500.0), "{lengths:?}");
+    assert_whole_episodes_counted_once(&h, &rows, 8000.0);
     let steps = column(&h, &rows, "step");
-    for (k, w) in steps.windows(2).enumerate() {
-        assert!(
-            w[1] == (w[0] + 500.0).min(8000.0),
-            "row {}: steps {} then {}",
-            k + 1,
-            w[0],
-            w[1]
-        );
-    }
-    let returns = column(&h, &rows, "episode_return");
-    let distinct: std::collections::BTreeSet<u64> = returns.iter().map(|r| r.to_bits()).collect();
-    assert_eq!(
-        distinct.len(),
-        returns.len(),
-        "an episode appears twice: {returns:?}"
-    );
     let ckpt = trainer::checkpoint::load(&dir.join("checkpoint.d3rq"))
         .unwrap()
         .state;
@@ -336,5 +341,86 @@ fn a_learner_and_remote_actors_survive_a_killed_actor_and_a_broker_restart() {
     );
     let evals = read_csv(&dir.join("eval.csv")).1;
     assert!(evals.len() >= 2, "evaluations on the learner");
+    std::fs::remove_dir_all(&runs).unwrap();
+}
+
+#[test]
+fn a_learner_killed_and_resumed_neither_loses_nor_rereads_episodes() {
+    let server = RedisServer::start("resume", None);
+    let runs = scratch("broker-resume");
+    let url = server.url();
+    let settings = [
+        "seed_frames=2000",
+        "eval_every_frames=6000",
+        "eval_episodes=1",
+        "batch_size=32",
+        "hidden_dim=64",
+        "save_gif=false",
+        "replay_capacity=20000",
+        "actor_sync_every=5",
+        "checkpoint_every_frames=2000",
+    ];
+    let mut first = trainer();
+    first
+        .args(["train", "--task", "cartpole_balance", "--obs", "state"])
+        .args(["--frames", "12000", "--actors", "0", "--broker", &url])
+        .args(["--no-progress", "--save-replay"])
+        .arg("--runs-dir")
+        .arg(&runs);
+    for s in settings {
+        first.args(["--set", s]);
+    }
+    let mut learner = first
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(runs.join("first.log")).unwrap())
+        .spawn()
+        .unwrap();
+    let mut a = actor(&url, &runs.join("a.log"), &[]);
+    let mut b = actor(&url, &runs.join("b.log"), &[]);
+    // Killed with episodes taken after its last checkpoint (they must be taken again).
+    let start = Instant::now();
+    loop {
+        let dir = common::only_run(&runs, "cartpole_balance");
+        let ckpt = dir.as_ref().map(|d| d.join("checkpoint.d3rq"));
+        let at_ckpt = ckpt
+            .filter(|c| c.exists())
+            .and_then(|c| trainer::checkpoint::load(&c).ok())
+            .map(|c| c.state.counters.global_episode as usize);
+        if at_ckpt.is_some_and(|n| train_rows(&runs) > n) {
+            break;
+        }
+        assert!(
+            learner.try_wait().unwrap().is_none(),
+            "the learner stopped early"
+        );
+        assert!(
+            start.elapsed() < Duration::from_secs(600),
+            "no checkpoint with rows after it"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    learner.kill().unwrap();
+    learner.wait().unwrap();
+    let dir = common::only_run(&runs, "cartpole_balance").unwrap();
+    let out = trainer()
+        .args(["train", "--no-progress", "--broker", &url])
+        .arg("--resume")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "resume failed:\n{log}");
+    assert!(log.contains("resumed at frame"), "{log}");
+    for child in [&mut a, &mut b] {
+        assert!(wait_exit(child, Duration::from_secs(120)).success());
+    }
+    let (h, rows) = read_csv(&dir.join("train.csv"));
+    assert_whole_episodes_counted_once(&h, &rows, 6000.0);
+    let ckpt = trainer::checkpoint::load(&dir.join("checkpoint.d3rq"))
+        .unwrap()
+        .state;
+    assert_eq!(ckpt.counters.resumes, 1);
+    assert_eq!(ckpt.counters.global_step, 6000);
+    assert_eq!(ckpt.counters.global_episode as usize, rows.len());
     std::fs::remove_dir_all(&runs).unwrap();
 }

@@ -20,14 +20,13 @@ use crate::config::Config;
 use crate::env::make_env;
 use crate::replay::Episode;
 use crate::rng::Rng;
-use crate::train::acting::explore;
+use crate::train::acting::act_and_record;
 use crate::train::TrainError;
 
 /// Seed streams of remote actors start here (local actors use 0..N, evaluation `u64::MAX`).
 pub const REMOTE_SEED_STREAMS: u64 = 1 << 32;
-/// How often the limits are polled while waiting, and weights checked while acting.
+/// How often the limits are polled while waiting.
 const POLL: Duration = Duration::from_millis(50);
-const WEIGHTS_CHECK: Duration = Duration::from_secs(1);
 
 /// How a remote actor runs.
 #[derive(Debug, Clone)]
@@ -41,6 +40,10 @@ pub struct ActorOptions {
     pub learner_timeout: Duration,
     /// libtorch threads for acting.
     pub threads: usize,
+    /// How often to look for newer weights within an episode (they are also fetched between
+    /// episodes): each fetch moves the whole policy (MBs for pixels), so this sets the broker's
+    /// outgoing bandwidth per actor.
+    pub weights_every: Duration,
 }
 
 /// What a remote actor did.
@@ -192,7 +195,7 @@ impl Joined {
         }
     }
 
-    /// The published weights if newer than `have`.
+    /// The published weights if they are not version `have`.
     fn newer_weights(
         &mut self,
         have: u64,
@@ -201,7 +204,8 @@ impl Joined {
         let version: Option<u64> = self.link.call("reading the weights version", |c| {
             redis::cmd("HGET").arg(&key).arg("version").query(c)
         })?;
-        if version.is_none_or(|v| v <= have) {
+        // Any other version is newer: a resumed learner publishes from a lower update count.
+        if version.is_none_or(|v| v == have) {
             return Ok(None);
         }
         let blob: Option<Vec<u8>> = self.link.call("reading weights", |c| {
@@ -211,24 +215,32 @@ impl Joined {
         Ok(Some(decode_weights(&blob).map_err(BrokerError::from)?))
     }
 
-    /// Sends an episode of `steps` steps and counts them, in one transaction.
     fn send(&mut self, message: &[u8], steps: u64) -> Result<(), TrainError> {
-        let keys = self.keys.clone();
-        self.link.call("sending an episode", |c| {
-            redis::pipe()
-                .atomic()
-                .cmd("XADD")
-                .arg(keys.episodes())
-                .arg("*")
-                .arg("e")
-                .arg(message)
-                .ignore()
-                .incr(keys.sent_steps(), steps)
-                .ignore()
-                .query::<()>(c)
-        })?;
-        Ok(())
+        Ok(send_episode(&mut self.link, &self.keys, message, steps)?)
     }
+}
+
+/// Sends an encoded episode of `steps` steps to run `keys` and counts its steps (for the rate
+/// limiter), in one transaction.
+pub fn send_episode(
+    link: &mut Link,
+    keys: &RunKeys,
+    message: &[u8],
+    steps: u64,
+) -> Result<(), BrokerError> {
+    link.call("sending an episode", |c| {
+        redis::pipe()
+            .atomic()
+            .cmd("XADD")
+            .arg(keys.episodes())
+            .arg("*")
+            .arg("e")
+            .arg(message)
+            .ignore()
+            .incr(keys.sent_steps(), steps)
+            .ignore()
+            .query::<()>(c)
+    })
 }
 
 /// A random id for this process (episodes are told apart by it and their counter).
@@ -312,36 +324,24 @@ pub fn run_actor(
         let mut t = 0u64;
         loop {
             let step = received + t;
-            if checked.elapsed() >= WEIGHTS_CHECK {
+            if checked.elapsed() >= options.weights_every {
                 checked = Instant::now();
                 if let Some((v, w)) = joined.newer_weights(version)? {
                     policy.load_host_weights(&w)?;
                     version = v;
                 }
             }
-            let mean = if step >= seed_steps && version > 0 {
-                Some(policy.act_mean_host(env.observation())?)
-            } else {
-                None
-            };
-            let action = explore(
-                mean.as_deref(),
-                action_dim,
+            let (reward, last) = act_and_record(
+                (version > 0).then_some(&policy),
+                env.as_mut(),
+                &mut episode,
                 step,
                 seed_steps,
                 schedule.value(step),
                 &mut rng,
-            );
+            )?;
+            ret += reward as f64;
             t += 1;
-            let last = match env.step(&action) {
-                Ok(out) => {
-                    episode.push(&action, out.reward, out.discount, env.replay_obs())?;
-                    ret += out.reward as f64;
-                    out.last
-                }
-                Err(e) if e.is_physics() => true,
-                Err(e) => return Err(e.into()),
-            };
             if last {
                 break;
             }

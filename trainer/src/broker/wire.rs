@@ -22,60 +22,6 @@ const ZSTD_LEVEL: i32 = 1;
 /// bound keeps a hostile header from making the learner allocate without limit.
 pub const MAX_EPISODE_STEPS: usize = 100_000;
 
-/// The observation layout as written on the wire.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case")]
-pub enum LayoutWire {
-    /// Frames of `height × width` RGB, stacked `stack` deep by the replay.
-    Pixels {
-        /// Frames per stack.
-        stack: usize,
-        /// Frame height.
-        height: usize,
-        /// Frame width.
-        width: usize,
-    },
-    /// State vectors.
-    State {
-        /// Vector length.
-        dim: usize,
-    },
-}
-
-impl From<ObsLayout> for LayoutWire {
-    fn from(l: ObsLayout) -> Self {
-        match l {
-            ObsLayout::Pixels {
-                stack,
-                height,
-                width,
-            } => LayoutWire::Pixels {
-                stack,
-                height,
-                width,
-            },
-            ObsLayout::State { dim } => LayoutWire::State { dim },
-        }
-    }
-}
-
-impl From<LayoutWire> for ObsLayout {
-    fn from(l: LayoutWire) -> Self {
-        match l {
-            LayoutWire::Pixels {
-                stack,
-                height,
-                width,
-            } => ObsLayout::Pixels {
-                stack,
-                height,
-                width,
-            },
-            LayoutWire::State { dim } => ObsLayout::State { dim },
-        }
-    }
-}
-
 /// What a run's episodes must match.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunShape {
@@ -111,7 +57,7 @@ pub struct EpisodeInfo {
 struct Header {
     run: String,
     task: String,
-    layout: LayoutWire,
+    layout: ObsLayout,
     action_dim: usize,
     steps: usize,
     raw_bytes: usize,
@@ -155,7 +101,7 @@ pub fn encode_episode(shape: &RunShape, episode: &Episode, info: EpisodeInfo) ->
     let header = Header {
         run: shape.run.clone(),
         task: shape.task.clone(),
-        layout: shape.layout.into(),
+        layout: shape.layout,
         action_dim: shape.action_dim,
         steps,
         raw_bytes: raw.len(),
@@ -229,7 +175,7 @@ pub fn decode_episode(shape: &RunShape, bytes: &[u8]) -> Result<(Episode, Episod
     if header.task != shape.task {
         return Err(mismatch("task", header.task, &shape.task));
     }
-    let layout = ObsLayout::from(header.layout);
+    let layout = header.layout;
     if layout != shape.layout {
         return Err(mismatch("observation layout", layout, shape.layout));
     }

@@ -24,21 +24,28 @@ pub struct ActorArgs {
     /// libtorch threads for the policy.
     #[arg(long, default_value_t = 1)]
     threads: usize,
+    /// Seconds between looks for newer weights within an episode (also fetched between
+    /// episodes). Each fetch moves the whole policy: ≈ 12 MB for the default pixel agent.
+    #[arg(long, default_value_t = 1.0, value_name = "SECONDS")]
+    weights_every: f64,
 }
 
 /// Joins the run and acts until it finishes.
 pub fn run(args: ActorArgs) -> Result<()> {
-    if !(args.learner_timeout.is_finite() && args.learner_timeout >= 0.0) {
-        anyhow::bail!(
-            "--learner-timeout {}: give a number of seconds ≥ 0",
-            args.learner_timeout
-        );
+    for (flag, v) in [
+        ("--learner-timeout", args.learner_timeout),
+        ("--weights-every", args.weights_every),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            anyhow::bail!("{flag} {v}: give a number of seconds ≥ 0");
+        }
     }
     let options = ActorOptions {
         url: args.broker,
         run: args.run,
         learner_timeout: Duration::from_secs_f64(args.learner_timeout),
         threads: args.threads,
+        weights_every: Duration::from_secs_f64(args.weights_every),
     };
     let summary = run_actor(&options, &mut |line| eprintln!("{line}")).context("actor failed")?;
     println!(

@@ -16,8 +16,10 @@ pub use persist::REPLAY_FILE;
 pub use prefetch::{PrefetchError, Prefetcher, Prepared};
 pub use sample::{BatchObs, HostBatch, SampleError};
 
-/// How observations are laid out.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// How observations are laid out (serialised as `{"kind": "pixels", "stack": …}` on the
+/// broker's wire).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
 pub enum ObsLayout {
     /// Stacks of `stack` RGB frames of `height × width`, oldest first.
     Pixels {

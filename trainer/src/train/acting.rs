@@ -1,7 +1,46 @@
 //! Turning the policy's mean into the action taken while training (D3RQ.md, "Exploration"):
 //! uniform random during the seed steps, then a = clamp(μ + σ ε, −1, 1) without noise clip.
 
+use crate::agent::Policy;
+use crate::env::AgentEnv;
+use crate::replay::Episode;
 use crate::rng::Rng;
+use crate::train::TrainError;
+
+/// One exploring step of an actor at agent step `step`: the training action (around `policy`'s
+/// mean when one is given and the seed steps are over), the env step, and its record in
+/// `episode`. Returns the reward and whether the episode is over (a physics error ends it, as
+/// DrQ-v2's time limit would, without a step recorded).
+pub fn act_and_record(
+    policy: Option<&Policy>,
+    env: &mut dyn AgentEnv,
+    episode: &mut Episode,
+    step: u64,
+    seed_steps: u64,
+    std: f64,
+    rng: &mut Rng,
+) -> Result<(f32, bool), TrainError> {
+    let mean = match policy {
+        Some(p) if step >= seed_steps => Some(p.act_mean_host(env.observation())?),
+        _ => None,
+    };
+    let action = explore(
+        mean.as_deref(),
+        env.action_dim(),
+        step,
+        seed_steps,
+        std,
+        rng,
+    );
+    match env.step(&action) {
+        Ok(out) => {
+            episode.push(&action, out.reward, out.discount, env.replay_obs())?;
+            Ok((out.reward, out.last))
+        }
+        Err(e) if e.is_physics() => Ok((0.0, true)),
+        Err(e) => Err(e.into()),
+    }
+}
 
 /// The training action at agent step `step`: uniform in [-1, 1] before `seed_steps`,
 /// otherwise `mean` with Gaussian noise of std `std`, clamped.

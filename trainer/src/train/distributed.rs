@@ -27,7 +27,7 @@ use crate::env::{make_actor_env, make_env};
 use crate::replay::{Episode, Replay};
 use crate::rng::Rng;
 use crate::schedule::Schedule;
-use crate::train::acting::explore;
+use crate::train::acting::act_and_record;
 use crate::train::error::TrainError;
 use crate::train::session::{Session, EVAL_STREAM};
 
@@ -89,7 +89,7 @@ fn actor_loop(
     let mut episode = Episode::new(env.replay_layout(), action_dim);
     env.reset(Some(setup.first_seed))?;
     episode.start(env.replay_obs())?;
-    let (mut ret, mut len, mut started) = (0.0f64, 0u64, Instant::now());
+    let (mut ret, mut started) = (0.0f64, Instant::now());
     while !shared.stop.load(Ordering::Relaxed) {
         // Keep the ratio: wait while the learner is behind.
         if shared.steps.load(Ordering::Relaxed) >= shared.allowed.load(Ordering::Relaxed) {
@@ -108,30 +108,16 @@ fn actor_loop(
         if step >= setup.train_steps {
             break;
         }
-        let std = setup.schedule.value(step);
-        let mean = if step >= setup.seed_steps {
-            Some(policy.act_mean_host(env.observation())?)
-        } else {
-            None
-        };
-        let action = explore(
-            mean.as_deref(),
-            action_dim,
+        let (reward, last) = act_and_record(
+            Some(&policy),
+            env.as_mut(),
+            &mut episode,
             step,
             setup.seed_steps,
-            std,
+            setup.schedule.value(step),
             &mut rng,
-        );
-        let last = match env.step(&action) {
-            Ok(out) => {
-                episode.push(&action, out.reward, out.discount, env.replay_obs())?;
-                ret += out.reward as f64;
-                len += 1;
-                out.last
-            }
-            Err(e) if e.is_physics() => true,
-            Err(e) => return Err(e.into()),
-        };
+        )?;
+        ret += reward as f64;
         if last {
             shared
                 .replay
@@ -140,7 +126,7 @@ fn actor_loop(
                 .add_episode(&episode)?;
             let report = EpisodeReport {
                 ret,
-                length: len,
+                length: episode.len() as u64,
                 seconds: started.elapsed().as_secs_f64(),
                 actor: setup.index,
                 rng: rng.clone(),
@@ -150,7 +136,7 @@ fn actor_loop(
             }
             env.reset(None)?;
             episode.start(env.replay_obs())?;
-            (ret, len, started) = (0.0, 0, Instant::now());
+            (ret, started) = (0.0, Instant::now());
         }
     }
     Ok(())
@@ -189,12 +175,18 @@ fn handle(s: &mut Session, rx: &Receiver<ActorMessage>, shared: &Shared) -> Resu
 /// The learner's end of the broker and what it has taken in.
 struct Remote {
     broker: LearnerBroker,
-    /// Version of the weights last published (the update count when published, plus one).
+    /// Version of the weights last published ([`weights_version`]).
     version: u64,
     /// Steps of one DMC episode (1000 frames): remote actors' lead over the ratio.
     episode_steps: u64,
     episodes: u64,
     ingest_seconds: f64,
+}
+
+/// A version for the weights published now: the update count plus one, and the resume count
+/// above bit 40, so a resumed learner never reuses a number its previous life published.
+fn weights_version(s: &Session) -> u64 {
+    (u64::from(s.counters.resumes) << 40) | (s.counters.updates + 1)
 }
 
 /// The run's id on the broker: `task/stamp_sSEED`, its directory's last two components.
@@ -227,7 +219,7 @@ fn open_remote(s: &mut Session, url: &str) -> Result<Remote, TrainError> {
     ));
     let mut remote = Remote {
         broker,
-        version: s.counters.updates + 1,
+        version: weights_version(s),
         episode_steps: 1000 / s.config.action_repeat as u64,
         episodes: 0,
         ingest_seconds: 0.0,
@@ -337,6 +329,7 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
         None => None,
     };
     let prefetcher = s.prefetcher();
+    let loop_started = Instant::now();
     let result = (|| -> Result<(), TrainError> {
         let mut since_publish = 0u64;
         // The step at which updates became possible (the seed steps' end, or after a resume
@@ -401,7 +394,7 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
                 if since_publish >= s.config.actor_sync_every {
                     publish(&shared, &s.agent.policy)?;
                     if let Some(r) = remote.as_mut() {
-                        r.version = s.counters.updates + 1;
+                        r.version = weights_version(s);
                         let weights = s.agent.policy.host_weights()?;
                         r.broker.publish_weights(r.version, &weights)?;
                     }
@@ -459,10 +452,15 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
     s.checkpoint()?;
     if let Some(mut r) = remote {
         r.broker.finish()?;
+        let wall = loop_started.elapsed().as_secs_f64();
         s.progress.note(&format!(
-            "broker: {} episodes from remote actors, {} messages dropped, ingest {:.1} ms per episode",
+            "broker: {} episodes from remote actors, {} messages dropped; the learner spent \
+             {:.1} s on them ({:.1} % of its wall time, {:.1} ms per episode: reads, checks, \
+             replay inserts, logs)",
             r.episodes,
             r.broker.dropped(),
+            r.ingest_seconds,
+            100.0 * r.ingest_seconds / wall.max(1e-9),
             1e3 * r.ingest_seconds / r.episodes.max(1) as f64
         ));
     }
