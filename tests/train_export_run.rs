@@ -50,6 +50,7 @@ fn trained_policy_exports_and_drives_the_simulator_in_the_runtime() {
         config,
         resume: None,
         progress: false,
+        broker: None,
     })
     .expect("a short state run trains");
 
