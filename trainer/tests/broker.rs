@@ -144,7 +144,9 @@ fn actors_leave_when_the_learner_is_gone_and_a_wrong_password_is_refused() {
         .spawn()
         .unwrap();
     std::thread::sleep(Duration::from_millis(500));
-    // The learner's heartbeat expiring, without waiting for it.
+    // The learner gone: its heartbeat thread stops with it, and the key's expiry is not
+    // waited for.
+    drop(learner);
     redis::cmd("DEL")
         .arg("d3rq:run:cartpole_balance/gone_s1:alive")
         .exec(&mut server.connection())

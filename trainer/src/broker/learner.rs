@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use super::error::BrokerError;
 use super::keys::{meta, RunKeys, CURRENT_RUN, RUNS};
-use super::link::Link;
+use super::link::{redact, Link};
 use super::weights::encode_weights;
 use super::wire::{decode_episode, EpisodeInfo, RunShape, PROTOCOL_VERSION};
 use crate::agent::HostWeights;
@@ -69,6 +69,57 @@ pub struct LearnerBroker {
     last_limits: Option<(u64, u64)>,
     notes: Vec<String>,
     dropped: u64,
+    pulse: Pulse,
+}
+
+/// A thread that keeps the learner's heartbeat key alive on its own connection, so that a long
+/// evaluation or update (pixel evaluations take minutes on a small CPU) never makes the actors
+/// think the learner is gone. It stops when dropped.
+struct Pulse {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Pulse {
+    fn start(url: &str, key: String) -> Result<Pulse, BrokerError> {
+        let mut link = Link::open(url, LEARNER_RETRY)?;
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let flag = std::sync::Arc::clone(&stop);
+        let thread = std::thread::Builder::new()
+            .name("broker-heartbeat".into())
+            .spawn(move || {
+                while !flag.load(std::sync::atomic::Ordering::Relaxed) {
+                    // A broker that stays away is reported by the learner's own calls.
+                    let _ = link.call("renewing the heartbeat", |c| {
+                        redis::cmd("SET")
+                            .arg(&key)
+                            .arg(1)
+                            .arg("PX")
+                            .arg(ALIVE_MS)
+                            .query::<()>(c)
+                    });
+                    std::thread::sleep(HEARTBEAT / 4);
+                }
+            })
+            .map_err(|e| BrokerError::Command {
+                url: redact(url),
+                what: "starting the heartbeat thread",
+                reason: e.to_string(),
+            })?;
+        Ok(Pulse {
+            stop,
+            thread: Some(thread),
+        })
+    }
+}
+
+impl Drop for Pulse {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
 }
 
 impl LearnerBroker {
@@ -81,6 +132,7 @@ impl LearnerBroker {
         cursor: Option<BrokerCursor>,
     ) -> Result<Self, BrokerError> {
         let link = Link::open(url, LEARNER_RETRY)?;
+        let pulse = Pulse::start(url, RunKeys::new(&shape.run).alive())?;
         let cursor = cursor.unwrap_or_else(|| BrokerCursor {
             run: shape.run.clone(),
             last_id: "0".into(),
@@ -97,6 +149,7 @@ impl LearnerBroker {
             last_limits: None,
             notes: Vec::new(),
             dropped: 0,
+            pulse,
         };
         broker.heartbeat()?;
         Ok(broker)
@@ -309,6 +362,9 @@ impl LearnerBroker {
 
     /// Marks the run finished: actors exit.
     pub fn finish(&mut self) -> Result<(), BrokerError> {
+        self.pulse
+            .stop
+            .store(true, std::sync::atomic::Ordering::Relaxed);
         let key = self.keys.meta();
         self.link.call("marking the run finished", |c| {
             redis::cmd("HSET")
