@@ -143,7 +143,17 @@ fn actors_leave_when_the_learner_is_gone_and_a_wrong_password_is_refused() {
         .stderr(std::fs::File::create(&log).unwrap())
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(500));
+    let start = Instant::now();
+    while !std::fs::read_to_string(&log)
+        .unwrap_or_default()
+        .contains("joined run")
+    {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the actor never joined"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
     // The learner gone: its heartbeat thread stops with it, and the key's expiry is not
     // waited for.
     drop(learner);

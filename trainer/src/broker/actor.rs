@@ -93,13 +93,24 @@ impl Joined {
                     ))
                     .into())
                 }
-                (None, Some(current)) => break current,
+                // The run started last, if its learner is alive: a dead learner's run stays
+                // "current" on the broker until a new learner starts.
+                (None, Some(current)) => {
+                    let alive_key = RunKeys::new(&current).alive();
+                    let alive: bool = link.call("looking up runs", |c| {
+                        redis::cmd("EXISTS").arg(&alive_key).query(c)
+                    })?;
+                    if alive {
+                        break current;
+                    }
+                }
                 _ => {}
             }
             if started.elapsed() >= options.learner_timeout {
                 return Err(BrokerError::NoRun(format!(
-                    "no run was published on the broker {} within {:.0} s; start the learner \
-                     with `trainer train --broker URL ...` first",
+                    "no run with a live learner on the broker {} within {:.0} s; start the \
+                     learner with `trainer train --broker URL ...` first (or join a resuming \
+                     run with --run ID)",
                     link.url(),
                     options.learner_timeout.as_secs_f64()
                 ))
