@@ -215,6 +215,44 @@ fn assert_whole_episodes_counted_once(h: &[String], rows: &[Vec<String>], last_s
     );
 }
 
+/// A learner of a short state run with only remote actors (`--actors 0 --broker url`): small
+/// networks, evaluations and checkpoints every `eval_every` / `checkpoint_every` frames,
+/// stderr to `log`.
+fn state_learner(
+    url: &str,
+    runs: &Path,
+    frames: u64,
+    eval_every: u64,
+    checkpoint_every: u64,
+    extra: &[&str],
+    log: &Path,
+) -> Child {
+    let mut cmd = trainer();
+    cmd.args(["train", "--task", "cartpole_balance", "--obs", "state"])
+        .args(["--frames", &frames.to_string(), "--actors", "0"])
+        .args(["--broker", url, "--no-progress"])
+        .arg("--runs-dir")
+        .arg(runs)
+        .args(extra);
+    for set in [
+        "seed_frames=2000".to_string(),
+        format!("eval_every_frames={eval_every}"),
+        "eval_episodes=1".into(),
+        "batch_size=32".into(),
+        "hidden_dim=64".into(),
+        "save_gif=false".into(),
+        "replay_capacity=20000".into(),
+        "actor_sync_every=5".into(),
+        format!("checkpoint_every_frames={checkpoint_every}"),
+    ] {
+        cmd.args(["--set", &set]);
+    }
+    cmd.stdout(Stdio::null())
+        .stderr(std::fs::File::create(log).unwrap())
+        .spawn()
+        .expect("trainer train starts")
+}
+
 fn train_rows(runs: &Path) -> usize {
     common::only_run(runs, "cartpole_balance")
         .map(|d| d.join("train.csv"))
@@ -244,38 +282,7 @@ fn a_learner_and_remote_actors_survive_a_killed_actor_and_a_broker_restart() {
     let runs = scratch("broker-faults");
     let url = server.url();
     let learner_log = runs.join("learner.log");
-    let mut learner = trainer()
-        .args(["train", "--task", "cartpole_balance", "--obs", "state"])
-        .args([
-            "--frames",
-            "16000",
-            "--actors",
-            "0",
-            "--broker",
-            &url,
-            "--no-progress",
-        ])
-        .arg("--runs-dir")
-        .arg(&runs)
-        .args([
-            "--set",
-            "seed_frames=2000",
-            "--set",
-            "eval_every_frames=8000",
-        ])
-        .args(["--set", "eval_episodes=1", "--set", "batch_size=32"])
-        .args(["--set", "hidden_dim=64", "--set", "save_gif=false"])
-        .args([
-            "--set",
-            "replay_capacity=20000",
-            "--set",
-            "actor_sync_every=5",
-        ])
-        .args(["--set", "checkpoint_every_frames=4000"])
-        .stdout(Stdio::piped())
-        .stderr(std::fs::File::create(&learner_log).unwrap())
-        .spawn()
-        .unwrap();
+    let mut learner = state_learner(&url, &runs, 16000, 8000, 4000, &[], &learner_log);
     let mut a = actor(&url, &runs.join("a.log"), &[]);
     let mut b = actor(&url, &runs.join("b.log"), &[]);
     wait_rows(&runs, 2, &mut learner);
@@ -361,32 +368,15 @@ fn a_learner_killed_and_resumed_neither_loses_nor_rereads_episodes() {
     let server = RedisServer::start("resume", None);
     let runs = scratch("broker-resume");
     let url = server.url();
-    let settings = [
-        "seed_frames=2000",
-        "eval_every_frames=6000",
-        "eval_episodes=1",
-        "batch_size=32",
-        "hidden_dim=64",
-        "save_gif=false",
-        "replay_capacity=20000",
-        "actor_sync_every=5",
-        "checkpoint_every_frames=2000",
-    ];
-    let mut first = trainer();
-    first
-        .args(["train", "--task", "cartpole_balance", "--obs", "state"])
-        .args(["--frames", "12000", "--actors", "0", "--broker", &url])
-        .args(["--no-progress", "--save-replay"])
-        .arg("--runs-dir")
-        .arg(&runs);
-    for s in settings {
-        first.args(["--set", s]);
-    }
-    let mut learner = first
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(runs.join("first.log")).unwrap())
-        .spawn()
-        .unwrap();
+    let mut learner = state_learner(
+        &url,
+        &runs,
+        12000,
+        6000,
+        2000,
+        &["--save-replay"],
+        &runs.join("first.log"),
+    );
     let mut a = actor(&url, &runs.join("a.log"), &[]);
     let mut b = actor(&url, &runs.join("b.log"), &[]);
     // Killed with episodes taken after its last checkpoint (they must be taken again).

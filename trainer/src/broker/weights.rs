@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::error::WireError;
-use super::wire::{split_message, PROTOCOL_VERSION};
+use super::wire::{join_message, split_message};
 use crate::agent::HostWeights;
 
 const WEIGHTS_MAGIC: &[u8; 8] = b"D3RQWTS\0";
@@ -37,13 +37,7 @@ pub fn encode_weights(version: u64, weights: &HostWeights) -> Vec<u8> {
     };
     // A struct of plain fields always serialises.
     let header = serde_json::to_vec(&header).unwrap_or_default();
-    let mut out = Vec::with_capacity(16 + header.len() + raw.len());
-    out.extend_from_slice(WEIGHTS_MAGIC);
-    out.extend_from_slice(&PROTOCOL_VERSION.to_le_bytes());
-    out.extend_from_slice(&(header.len() as u32).to_le_bytes());
-    out.extend_from_slice(&header);
-    out.extend_from_slice(&raw);
-    out
+    join_message(WEIGHTS_MAGIC, &header, &raw)
 }
 
 /// Decodes published weights: their version and tensors.

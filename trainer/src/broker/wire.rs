@@ -78,8 +78,8 @@ fn read_f32s(bytes: &[u8]) -> Vec<f32> {
         .collect()
 }
 
-/// Bytes of one episode's arrays of `steps` steps.
-fn raw_len(layout: ObsLayout, action_dim: usize, steps: usize) -> usize {
+/// Bytes of one episode's arrays of `steps` steps, uncompressed.
+pub fn raw_len(layout: ObsLayout, action_dim: usize, steps: usize) -> usize {
     let obs = match layout {
         ObsLayout::Pixels { .. } => layout.frame_len(),
         ObsLayout::State { dim } => 4 * dim,
@@ -112,12 +112,18 @@ pub fn encode_episode(shape: &RunShape, episode: &Episode, info: EpisodeInfo) ->
     let header = serde_json::to_vec(&header).unwrap_or_default();
     // Compressing into memory cannot fail but for allocation, which aborts anyway.
     let body = zstd::bulk::compress(&raw, ZSTD_LEVEL).unwrap_or_default();
+    join_message(EPISODE_MAGIC, &header, &body)
+}
+
+/// `magic | version | header length | header | body`: the framing of every broker message
+/// ([`split_message`] reads it back).
+pub(crate) fn join_message(magic: &[u8; 8], header: &[u8], body: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(16 + header.len() + body.len());
-    out.extend_from_slice(EPISODE_MAGIC);
+    out.extend_from_slice(magic);
     out.extend_from_slice(&PROTOCOL_VERSION.to_le_bytes());
     out.extend_from_slice(&(header.len() as u32).to_le_bytes());
-    out.extend_from_slice(&header);
-    out.extend_from_slice(&body);
+    out.extend_from_slice(header);
+    out.extend_from_slice(body);
     out
 }
 
@@ -384,10 +390,7 @@ mod tests {
             "info": info(),
         });
         let header = serde_json::to_vec(&header).unwrap();
-        let mut bytes = EPISODE_MAGIC.to_vec();
-        bytes.extend_from_slice(&PROTOCOL_VERSION.to_le_bytes());
-        bytes.extend_from_slice(&(header.len() as u32).to_le_bytes());
-        bytes.extend_from_slice(&header);
+        let bytes = join_message(EPISODE_MAGIC, &header, &[]);
         let e = decode_episode(&shape, &bytes).unwrap_err();
         assert!(e.to_string().contains("steps"), "{e}");
     }

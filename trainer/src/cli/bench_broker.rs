@@ -14,6 +14,7 @@ use trainer::broker::actor::send_episode;
 use trainer::broker::keys::RunKeys;
 use trainer::broker::link::Link;
 use trainer::broker::weights::encode_weights;
+use trainer::broker::wire::raw_len;
 use trainer::broker::{decode_episode, encode_episode, EpisodeInfo, LearnerBroker, RunShape};
 use trainer::config::{Config, UserLayers};
 use trainer::env::make_env;
@@ -123,14 +124,7 @@ fn measure(args: &BenchBrokerArgs, obs: &str) -> Result<Measured> {
         wire += m.len();
     }
     let steps = episodes[0].len();
-    let raw = match shape.layout {
-        trainer::replay::ObsLayout::Pixels { .. } => {
-            (steps + 1) * shape.layout.frame_len() + steps * 4 * (shape.action_dim + 2)
-        }
-        trainer::replay::ObsLayout::State { dim } => {
-            (steps + 1) * 4 * dim + steps * 4 * (shape.action_dim + 2)
-        }
-    };
+    let raw = raw_len(shape.layout, shape.action_dim, steps);
     let wire = wire as f64 / episodes.len() as f64;
 
     // Through the broker: an actor's sends, a learner's reads into a replay.
