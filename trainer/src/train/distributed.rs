@@ -257,6 +257,16 @@ fn ingest(s: &mut Session, remote: &mut Remote, shared: &Shared) -> Result<(), T
         )?;
     }
     remote.ingest_seconds += started.elapsed().as_secs_f64();
+    // The session checkpoints the cursor with the replay and counters it matches; copied only
+    // when it moved (every checkpoint, the regular ones and those after a failure, sees it).
+    let cursor = remote.broker.cursor();
+    let moved = s
+        .broker_cursor
+        .as_ref()
+        .is_none_or(|c| c.last_id != cursor.last_id || c.max_actor != cursor.max_actor);
+    if moved {
+        s.broker_cursor = Some(cursor.clone());
+    }
     let steps = shared.steps.load(Ordering::Relaxed);
     let allowed = shared
         .allowed
@@ -348,9 +358,6 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
             s.progress.set_frame(s.frame());
             if s.eval_due_crossing() {
                 s.evaluate(eval_env.as_mut(), eval_seed.take())?;
-            }
-            if let Some(r) = remote.as_mut() {
-                s.broker_cursor = Some(r.broker.cursor().clone());
             }
             if s.checkpoint_if_due()? {
                 if let (Some(r), Some(cursor)) = (remote.as_mut(), s.broker_cursor.as_ref()) {
@@ -446,9 +453,6 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
     handle(s, &rx, &shared)?;
     s.counters.global_step = shared.steps.load(Ordering::Relaxed).min(train_steps);
     s.final_eval(eval_env.as_mut(), eval_seed)?;
-    if let Some(r) = remote.as_mut() {
-        s.broker_cursor = Some(r.broker.cursor().clone());
-    }
     s.checkpoint()?;
     if let Some(mut r) = remote {
         r.broker.finish()?;
