@@ -6,6 +6,7 @@
 //! * [`Policy`]: load, validate, act.
 //! * [`schedule`]: fixed-rate scheduling by absolute deadline.
 //! * [`stats`]: per-stage latency percentiles, as a table or JSON.
+//! * [`realtime`]: SCHED_FIFO priority, locked memory and CPU pinning for the loop's thread.
 //! * [`ffi`]: the C ABI (`include/d3rq_runtime.h`).
 //! * [`onnx_proto`]: building ONNX graphs (what the trainer exports with).
 //!
@@ -20,6 +21,7 @@ pub mod ffi;
 pub mod model_file;
 pub mod onnx_proto;
 mod policy;
+pub mod realtime;
 pub mod schedule;
 pub mod stats;
 

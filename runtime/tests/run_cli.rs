@@ -116,3 +116,95 @@ fn a_foreign_file_runs_once_its_task_is_named() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("--task"), "{err}");
 }
+
+fn shipped_state_policy() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models/cartpole_swingup_state.onnx")
+}
+
+#[test]
+fn a_trace_has_one_row_per_tick_with_its_timings() {
+    let model = shipped_state_policy();
+    let trace = std::env::temp_dir().join(format!("runtime-trace-{}.csv", std::process::id()));
+    let out = run(&[
+        "--model",
+        model.to_str().unwrap(),
+        "--hz",
+        "1000",
+        "--json",
+        "--trace",
+        trace.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["realtime"]["fifo_priority"], serde_json::Value::Null);
+    let text = std::fs::read_to_string(&trace).unwrap();
+    let _ = std::fs::remove_file(&trace);
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("episode,tick,work_us,infer_us,lateness_us,overrun,skipped")
+    );
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    // cartpole: 1000 control steps at the policy's action repeat 2.
+    assert_eq!(rows.len(), 500);
+    assert_eq!(rows.len() as u64, report["ticks"].as_u64().unwrap());
+    let misses: f64 = rows.iter().map(|r| r[5]).sum();
+    assert_eq!(misses as u64, report["deadline_misses"].as_u64().unwrap());
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!(r.len(), 7);
+        assert_eq!(r[1] as usize, i, "tick column counts the ticks");
+        assert!(r[3] <= r[2], "inference is part of the tick's work: {r:?}");
+    }
+}
+
+#[test]
+fn rt_mode_is_applied_or_refused_naming_the_capability() {
+    let model = shipped_state_policy();
+    let out = run(&[
+        "--model",
+        model.to_str().unwrap(),
+        "--hz",
+        "500",
+        "--json",
+        "--rt",
+        "--rt-priority",
+        "10",
+        "--cpu",
+        "0",
+    ]);
+    if out.status.success() {
+        let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(report["realtime"]["fifo_priority"], 10);
+        assert_eq!(report["realtime"]["memory_locked"], true);
+        assert_eq!(report["realtime"]["cpu"], 0);
+        assert_eq!(report["ticks"], 500);
+    } else {
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("CAP_SYS_NICE") || err.contains("CAP_IPC_LOCK"),
+            "{err}"
+        );
+    }
+}
+
+#[test]
+fn rt_options_are_checked_before_the_run() {
+    let model = shipped_state_policy();
+    let m = model.to_str().unwrap();
+    let out = run(&["--model", m, "--fast", "--rt", "--rt-priority", "0"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("SCHED_FIFO priority 0 is outside 1..=99"),
+        "{err}"
+    );
+    let out = run(&["--model", m, "--fast", "--rt-priority", "10"]);
+    assert!(!out.status.success(), "--rt-priority needs --rt");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--rt"));
+}

@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use dmc::video::GifRecorder;
 use dmc::{PixelEnv, PixelOptions, StateEnv};
+use runtime::realtime::{self, RealtimeApplied, RealtimeOptions};
 use runtime::schedule::{FixedRateScheduler, MonotonicClock, DEFAULT_SPIN};
 use runtime::stats::{LatencyRecorder, LoopReport};
 use runtime::{ElemType, ObsKind, Policy};
@@ -50,6 +51,21 @@ pub struct Args {
     /// Folder of the DMC XMLs (default: the repository's xml/).
     #[arg(long)]
     xml_dir: Option<PathBuf>,
+    /// Real-time mode for the loop's thread: SCHED_FIFO (priority --rt-priority) and all
+    /// memory locked in RAM, applied after loading. Needs CAP_SYS_NICE and CAP_IPC_LOCK (or
+    /// root, or rtprio/memlock limits); refused with the fix named otherwise.
+    #[arg(long)]
+    rt: bool,
+    /// SCHED_FIFO priority for --rt (1–99).
+    #[arg(long, default_value_t = 80, requires = "rt")]
+    rt_priority: i32,
+    /// Pin the loop's thread to this CPU (with or without --rt).
+    #[arg(long)]
+    cpu: Option<usize>,
+    /// Write one CSV row per tick (episode, tick, work, inference, wake-up lateness, overrun,
+    /// skipped deadlines; times in µs) for plotting a soak run.
+    #[arg(long)]
+    trace: Option<PathBuf>,
 }
 
 /// The simulated task, seen the way the policy sees it.
@@ -72,6 +88,7 @@ struct Output {
     engine: String,
     episodes: Vec<f64>,
     mean_return: f64,
+    realtime: RealtimeApplied,
     #[serde(flatten)]
     report: LoopReport,
 }
@@ -214,9 +231,29 @@ pub fn run(args: Args) -> Result<()> {
         _ => Vec::new(),
     };
 
-    let mut stages = Stages::new(ticks_per_episode * args.episodes.max(1));
+    let total_ticks = ticks_per_episode * args.episodes.max(1);
+    let mut stages = Stages::new(total_ticks);
+    // The trace file is created now, so a path that cannot be written fails before the run.
+    let trace_file = match &args.trace {
+        Some(path) => Some(
+            std::fs::File::create(path)
+                .with_context(|| format!("cannot create --trace file {}", path.display()))?,
+        ),
+        None => None,
+    };
+    let mut trace = trace_file
+        .as_ref()
+        .map(|_| Vec::<TraceRow>::with_capacity(total_ticks));
     let mut returns = Vec::with_capacity(args.episodes);
     let mut action = vec![0f32; action_len];
+    // Last, once every buffer of the loop exists: locking memory earlier would also lock what
+    // loading allocated and freed.
+    let applied = realtime::apply(&RealtimeOptions {
+        fifo_priority: args.rt.then_some(args.rt_priority),
+        lock_memory: args.rt,
+        cpu: args.cpu,
+    })
+    .context("--rt / --cpu")?;
     let mut scheduler = FixedRateScheduler::new(MonotonicClock::new(), period, DEFAULT_SPIN);
     for episode in 0..args.episodes.max(1) {
         let seed = (episode == 0).then_some(args.seed);
@@ -229,7 +266,7 @@ pub fn run(args: Args) -> Result<()> {
         let mut episode_return = 0.0;
         // The reset (and a GIF written after the previous episode) is not a control tick.
         scheduler.restart();
-        loop {
+        for tick_index in 0.. {
             let tick_start = Instant::now();
             // Observe.
             match &mut plant {
@@ -265,7 +302,8 @@ pub fn run(args: Args) -> Result<()> {
                 Plant::State { obs, .. } => policy.act(obs.as_slice())?,
             };
             action.copy_from_slice(out);
-            stages.infer.record(t.elapsed());
+            let infer_time = t.elapsed();
+            stages.infer.record(infer_time);
             // Actuate: the physics of one agent step.
             let t = Instant::now();
             let (reward, last) = match &mut plant {
@@ -281,11 +319,23 @@ pub fn run(args: Args) -> Result<()> {
                 }
             };
             stages.actuate.record(t.elapsed());
-            stages.tick.record(tick_start.elapsed());
+            let work = tick_start.elapsed();
+            stages.tick.record(work);
             episode_return += reward;
             let tick = scheduler.wait_next();
             if !tick.overrun {
                 stages.jitter.record(tick.lateness);
+            }
+            if let Some(rows) = trace.as_mut() {
+                rows.push(TraceRow {
+                    episode,
+                    tick: tick_index,
+                    work,
+                    infer: infer_time,
+                    lateness: tick.lateness,
+                    overrun: tick.overrun,
+                    skipped: tick.skipped,
+                });
             }
             if last {
                 break;
@@ -297,6 +347,13 @@ pub fn run(args: Args) -> Result<()> {
         }
     }
 
+    if let (Some(rows), Some(file), Some(path)) = (&trace, trace_file, &args.trace) {
+        write_trace(file, rows)
+            .with_context(|| format!("writing --trace file {}", path.display()))?;
+        if !args.json {
+            println!("wrote {} ({} ticks)", path.display(), rows.len());
+        }
+    }
     if let (Some(g), Some(path)) = (gif, args.gif.as_ref()) {
         g.save(path)?;
         if !args.json {
@@ -331,6 +388,7 @@ pub fn run(args: Args) -> Result<()> {
             engine: format!("{:?}", info.engine),
             episodes: returns,
             mean_return,
+            realtime: applied,
             report,
         };
         println!("{}", serde_json::to_string(&out)?);
@@ -344,10 +402,47 @@ pub fn run(args: Args) -> Result<()> {
         for (i, r) in returns.iter().enumerate() {
             println!("  episode {i}: return {r:.1}");
         }
-        println!("  mean return {mean_return:.1}\n");
+        println!("  mean return {mean_return:.1}");
+        println!("  real-time settings: {}\n", applied.describe());
         print!("{}", report.to_table());
     }
     Ok(())
+}
+
+/// One tick of a `--trace` file.
+struct TraceRow {
+    episode: usize,
+    tick: usize,
+    work: Duration,
+    infer: Duration,
+    lateness: Duration,
+    overrun: bool,
+    skipped: u64,
+}
+
+/// Writes the trace as CSV, times in µs.
+fn write_trace(file: std::fs::File, rows: &[TraceRow]) -> std::io::Result<()> {
+    use std::io::Write;
+    let us = |d: Duration| d.as_secs_f64() * 1e6;
+    let mut w = std::io::BufWriter::new(file);
+    writeln!(
+        w,
+        "episode,tick,work_us,infer_us,lateness_us,overrun,skipped"
+    )?;
+    for r in rows {
+        writeln!(
+            w,
+            "{},{},{:.1},{:.1},{:.1},{},{}",
+            r.episode,
+            r.tick,
+            us(r.work),
+            us(r.infer),
+            us(r.lateness),
+            u8::from(r.overrun),
+            r.skipped
+        )?;
+    }
+    w.flush()
 }
 
 /// Side of the frames of a state policy's GIF (rendered offline, so larger than the 84 px a
