@@ -133,7 +133,11 @@ impl Campaign {
     /// A campaign named `name` (used in messages and the findings folder) with a default
     /// budget of `default_seconds`.
     pub fn new(name: &str, default_seconds: u64) -> Self {
-        let env_u64 = |k: &str| std::env::var(k).ok().and_then(|v| v.trim().parse::<u64>().ok());
+        let env_u64 = |k: &str| {
+            std::env::var(k)
+                .ok()
+                .and_then(|v| v.trim().parse::<u64>().ok())
+        };
         Campaign {
             name: name.to_string(),
             budget: Duration::from_secs(env_u64("D3RQ_FUZZ_SECONDS").unwrap_or(default_seconds)),
@@ -190,9 +194,10 @@ impl Campaign {
         for (i, input) in corpus.iter().enumerate() {
             match self.run_case(&mut target, input, &watchdog, &format!("corpus input {i}")) {
                 Ok(Outcome::Accepted) => report.accepted += 1,
-                Ok(Outcome::Refused(msg)) => report.findings.0.push(format!(
-                    "corpus input {i} (valid) was refused: {msg}"
-                )),
+                Ok(Outcome::Refused(msg)) => report
+                    .findings
+                    .0
+                    .push(format!("corpus input {i} (valid) was refused: {msg}")),
                 Err(f) => report.findings.0.push(f),
             }
             report.cases += 1;
@@ -221,7 +226,10 @@ impl Campaign {
                 }
                 _ => m.mutate_bytes(&base, corpus),
             };
-            let label = format!("case {case} (D3RQ_FUZZ_SEED={} D3RQ_FUZZ_CASE={case})", self.seed);
+            let label = format!(
+                "case {case} (D3RQ_FUZZ_SEED={} D3RQ_FUZZ_CASE={case})",
+                self.seed
+            );
             match self.run_case(&mut target, &mutant, &watchdog, &label) {
                 Ok(Outcome::Accepted) => report.accepted += 1,
                 Ok(Outcome::Refused(msg)) if msg.trim().is_empty() => {
@@ -406,7 +414,10 @@ mod tests {
         let report = Campaign::new("selftest-clean", 1).run(&corpus, None, parse_len_prefixed);
         assert!(report.findings.0.is_empty(), "{:?}", report.findings);
         assert!(report.cases > 100, "{} cases in 1 s", report.cases);
-        assert!(report.refused.keys().any(|k| k.starts_with("needs # bytes")));
+        assert!(report
+            .refused
+            .keys()
+            .any(|k| k.starts_with("needs # bytes")));
         assert!(report.table_row().starts_with("| selftest-clean | 2 |"));
     }
 
@@ -414,14 +425,23 @@ mod tests {
     fn a_panicking_target_is_found_and_its_input_saved() {
         let dir = std::env::temp_dir().join(format!("fuzzkit-selftest-{}", std::process::id()));
         let corpus = vec![vec![3, 1, 2, 3]];
-        let report = Campaign::new("selftest-panic", 1).out_dir(&dir).run(&corpus, None, |b| {
-            // Trusts the length byte: indexing past the end panics.
-            let n = b.first().copied().unwrap_or(0) as usize;
-            let _ = b[n];
-            Outcome::Accepted
-        });
-        assert!(!report.findings.0.is_empty(), "the out-of-bounds read is found");
-        assert!(report.findings.0[0].contains("panicked"), "{:?}", report.findings);
+        let report = Campaign::new("selftest-panic", 1)
+            .out_dir(&dir)
+            .run(&corpus, None, |b| {
+                // Trusts the length byte: indexing past the end panics.
+                let n = b.first().copied().unwrap_or(0) as usize;
+                let _ = b[n];
+                Outcome::Accepted
+            });
+        assert!(
+            !report.findings.0.is_empty(),
+            "the out-of-bounds read is found"
+        );
+        assert!(
+            report.findings.0[0].contains("panicked"),
+            "{:?}",
+            report.findings
+        );
         assert!(std::fs::read_dir(&dir).unwrap().count() > 0, "inputs saved");
         let _ = std::fs::remove_dir_all(dir);
     }

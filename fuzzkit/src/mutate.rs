@@ -187,7 +187,10 @@ mod tests {
         let mut m = Mutator::new(7);
         let b: Vec<Vec<u8>> = (0..50).map(|_| m.mutate_bytes(&input, &[])).collect();
         assert_eq!(a, b);
-        assert!(a.iter().any(|x| x != &input), "mutants differ from the input");
+        assert!(
+            a.iter().any(|x| x != &input),
+            "mutants differ from the input"
+        );
         assert!(a.iter().any(|x| x.len() < input.len()));
         assert!(a.iter().any(|x| x.len() > input.len()));
     }

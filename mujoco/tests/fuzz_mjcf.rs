@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use fuzzkit::{CappedAlloc, Campaign, Mutator, Outcome};
+use fuzzkit::{Campaign, CappedAlloc, Mutator, Outcome};
 use mujoco::{Data, Model};
 
 #[global_allocator]
@@ -121,9 +121,13 @@ fn mjcf_mutants_load_or_are_refused() {
         .iter()
         .map(|f| std::fs::read(xml_dir().join(f)).expect("DMC XML in xml/"))
         .collect();
-    let report = Campaign::new("mjcf", 30)
-        .allocator(&ALLOC)
-        .run(&corpus, Some(&mutate_xml), load_and_step);
+    let report =
+        Campaign::new("mjcf", 30)
+            .allocator(&ALLOC)
+            .run(&corpus, Some(&mutate_xml), load_and_step);
     report.assert_clean();
-    assert!(report.accepted > report.corpus as u64, "some mutants still compile");
+    assert!(
+        report.accepted > report.corpus as u64,
+        "some mutants still compile"
+    );
 }

@@ -422,13 +422,13 @@ impl PolicyModel {
         }
         let need_tract = native.is_err() || opts.verify;
         let tract = if need_tract {
-            let parsed =
-                tract_onnx::onnx()
-                    .parse(&file.proto, dir)
-                    .map_err(|e| RuntimeError::Prepare {
-                        path: p(),
-                        reason: format!("{e:#}"),
-                    })?;
+            let parsed = crate::engine::guard_tract("parsing the graph", || {
+                tract_onnx::onnx().parse(&file.proto, dir)
+            })
+            .map_err(|e| RuntimeError::Prepare {
+                path: p(),
+                reason: format!("{e:#}"),
+            })?;
             if !parsed.unresolved_inputs.is_empty() {
                 return Err(RuntimeError::Prepare {
                     path: p(),

@@ -71,6 +71,52 @@ fn an_unsupported_operator_is_named() {
     assert!(err.to_string().contains("FancyActivation"), "{err}");
 }
 
+/// Graphs on which tract 0.23 panics instead of returning an error (found by the ONNX fuzz
+/// target) are refused with an error; the caller never sees the panic.
+#[test]
+fn graphs_that_make_tract_panic_are_refused() {
+    use tract_onnx::pb::tensor_proto::DataType;
+    let dir = scratch("tract-panics");
+    let io = |name: &str| value_info(name, DataType::Float, &[Some(1), Some(4)]);
+    let cases = [
+        // Flatten's shape inference slices the input's shape at `axis` unchecked.
+        (
+            "flatten_axis.onnx",
+            vec![node(
+                "Flatten",
+                &["obs"],
+                &["action"],
+                vec![attr_int("axis", 1 << 32)],
+            )],
+        ),
+        // MatMul's shape inference indexes the second operand's rank unchecked.
+        (
+            "matmul_rank.onnx",
+            vec![node("MatMul", &["obs", "w"], &["action"], vec![])],
+        ),
+    ];
+    for (name, nodes) in cases {
+        let w = runtime::onnx_proto::f32_tensor("w", &[], vec![1.0]);
+        let m = model(nodes, vec![w], io("obs"), io("action"), None);
+        let err = Policy::load_with(
+            write(&dir, name, &m),
+            &LoadOptions {
+                engine: EngineChoice::Tract,
+                ..LoadOptions::default()
+            },
+        )
+        .unwrap_err();
+        assert!(
+            matches!(err, RuntimeError::Prepare { .. }),
+            "{name}: {err:?}"
+        );
+        assert!(
+            err.to_string().contains("the graph is malformed"),
+            "{name}: {err}"
+        );
+    }
+}
+
 #[test]
 fn a_policy_for_another_task_is_refused() {
     let dir = scratch("task");

@@ -15,6 +15,7 @@ pub mod program;
 pub use program::Program;
 
 use crate::contract::ElemType;
+use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::Arc;
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::plan::{SimplePlan, SimpleState};
@@ -66,6 +67,27 @@ pub fn outputs_agree(a: &[f32], b: &[f32]) -> bool {
         })
 }
 
+/// Runs a call into tract, turning a panic into an error. tract 0.23 panics on some malformed
+/// graphs instead of returning an error (found by fuzzing: a missing key in its graph
+/// parser; out-of-range indexing in the shape inference of Flatten, Conv padding and
+/// MatMul), and a library must refuse bad input, not unwind into its caller (or abort
+/// through the C ABI). Nothing tract built during the failed call is kept.
+pub(crate) fn guard_tract<T>(what: &str, f: impl FnOnce() -> TractResult<T>) -> TractResult<T> {
+    match catch_unwind(AssertUnwindSafe(f)) {
+        Ok(result) => result,
+        Err(payload) => {
+            let msg = payload
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "no message".to_string());
+            Err(anyhow::anyhow!(
+                "tract failed {what} ({msg}): the graph is malformed"
+            ))
+        }
+    }
+}
+
 /// A tract plan for the fixed input shape: optimised, unless tract's optimiser changed what
 /// the graph computes.
 #[derive(Debug, Clone)]
@@ -84,6 +106,16 @@ impl TractEngine {
     /// the typed model runs instead (slower, as written) and [`TractEngine::unoptimised`]
     /// says why.
     pub fn new(
+        model: InferenceModel,
+        input_type: ElemType,
+        input_shape: &[usize],
+    ) -> TractResult<TractEngine> {
+        guard_tract("typing and optimising the graph", || {
+            Self::prepare(model, input_type, input_shape)
+        })
+    }
+
+    fn prepare(
         model: InferenceModel,
         input_type: ElemType,
         input_shape: &[usize],
@@ -163,7 +195,7 @@ impl TractEngine {
         input: Tensor,
         out: &mut Vec<f32>,
     ) -> TractResult<()> {
-        let result = state.run(tvec!(input.into()))?;
+        let result = guard_tract("running the graph", || state.run(tvec!(input.into())))?;
         let t = result[0].cast_to::<f32>()?;
         out.clear();
         out.extend(t.to_plain_array_view::<f32>()?.iter().copied());
