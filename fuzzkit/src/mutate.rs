@@ -88,6 +88,74 @@ impl Mutator {
         ])
     }
 
+    /// A JSON document with one value changed: a number to an interesting integer or float
+    /// (as a huge or negative count, a NaN-like string), a string emptied or lengthened, an
+    /// array emptied, grown or given a wrong-typed element, a field removed. `None` when
+    /// `json` does not parse.
+    pub fn mutate_json(&mut self, json: &[u8]) -> Option<Vec<u8>> {
+        let mut v: serde_json::Value = serde_json::from_slice(json).ok()?;
+        let mut leaves = 0usize;
+        count_values(&v, &mut leaves);
+        let target = self.below(leaves);
+        let mut seen = 0usize;
+        self.change_nth(&mut v, target, &mut seen);
+        serde_json::to_vec(&v).ok()
+    }
+
+    fn change_nth(&mut self, v: &mut serde_json::Value, target: usize, seen: &mut usize) -> bool {
+        use serde_json::Value;
+        if *seen == target {
+            *v = match v {
+                Value::Number(_) | Value::Bool(_) | Value::Null => match self.below(4) {
+                    0 => Value::from(self.interesting_int()),
+                    1 => Value::from(self.next_u64()),
+                    2 => serde_json::Number::from_f64(self.interesting_f64())
+                        .map_or(Value::Null, Value::Number),
+                    _ => Value::String("NaN".into()),
+                },
+                Value::String(s) => match self.below(3) {
+                    0 => Value::String(String::new()),
+                    1 => Value::String(s.repeat(1 + self.below(50))),
+                    _ => Value::from(self.interesting_int()),
+                },
+                Value::Array(a) => {
+                    let mut a = std::mem::take(a);
+                    match self.below(4) {
+                        0 => a.clear(),
+                        1 if !a.is_empty() => {
+                            let x = a[self.below(a.len())].clone();
+                            for _ in 0..1 + self.below(8) {
+                                a.push(x.clone());
+                            }
+                        }
+                        2 if !a.is_empty() => {
+                            a.remove(self.below(a.len()));
+                        }
+                        _ => a.push(Value::from(self.interesting_int())),
+                    }
+                    Value::Array(a)
+                }
+                Value::Object(o) => {
+                    let mut o = std::mem::take(o);
+                    if !o.is_empty() {
+                        let keys: Vec<String> = o.keys().cloned().collect();
+                        o.remove(&keys[self.below(keys.len())]);
+                    }
+                    Value::Object(o)
+                }
+            };
+            return true;
+        }
+        *seen += 1;
+        match v {
+            serde_json::Value::Array(a) => a.iter_mut().any(|x| self.change_nth(x, target, seen)),
+            serde_json::Value::Object(o) => {
+                o.values_mut().any(|x| self.change_nth(x, target, seen))
+            }
+            _ => false,
+        }
+    }
+
     /// `input` with 1–4 byte-level mutations stacked; `others` are spliced from.
     pub fn mutate_bytes(&mut self, input: &[u8], others: &[Vec<u8>]) -> Vec<u8> {
         let mut out = input.to_vec();
@@ -173,6 +241,16 @@ impl Mutator {
     }
 }
 
+/// Values in a JSON tree, containers included.
+fn count_values(v: &serde_json::Value, n: &mut usize) {
+    *n += 1;
+    match v {
+        serde_json::Value::Array(a) => a.iter().for_each(|x| count_values(x, n)),
+        serde_json::Value::Object(o) => o.values().for_each(|x| count_values(x, n)),
+        _ => {}
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -193,6 +271,22 @@ mod tests {
         );
         assert!(a.iter().any(|x| x.len() < input.len()));
         assert!(a.iter().any(|x| x.len() > input.len()));
+    }
+
+    #[test]
+    fn json_mutants_parse_and_differ() {
+        let json = br#"{"layout":{"Pixels":{"stack":3,"height":84}},"steps":500,"run":"a/b"}"#;
+        let mut m = Mutator::new(3);
+        let mut changed = 0;
+        for _ in 0..200 {
+            let out = m.mutate_json(json).expect("valid JSON in, JSON out");
+            serde_json::from_slice::<serde_json::Value>(&out).expect("parses");
+            let same = serde_json::from_slice::<serde_json::Value>(&out).unwrap()
+                == serde_json::from_slice::<serde_json::Value>(json).unwrap();
+            changed += usize::from(!same);
+        }
+        assert!(changed > 150, "{changed} of 200 changed");
+        assert!(m.mutate_json(b"{not json").is_none());
     }
 
     #[test]

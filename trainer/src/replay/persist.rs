@@ -124,11 +124,15 @@ impl Replay {
         })
     }
 
-    /// Reads a replay saved by [`Replay::save`], checking it matches `layout` and `action_dim`.
+    /// Reads a replay saved by [`Replay::save`], checking it matches the run's `layout`,
+    /// `action_dim` and `capacity` (the run's `replay_capacity`: the capacity in the file is
+    /// allocated, so it must be the one the run's memory check approved, not whatever the file
+    /// says).
     pub fn load(
         path: &Path,
         layout: ObsLayout,
         action_dim: usize,
+        capacity: usize,
     ) -> Result<Replay, ContainerError> {
         let mut r = PayloadReader::open(path, REPLAY)?;
         let mut len = [0u8; 8];
@@ -157,6 +161,18 @@ impl Replay {
             return Err(r.payload_error(format!(
                 "saved for observations {saved_layout:?} and {} actions, this run has {layout:?} and {action_dim}",
                 meta.action_dim
+            )));
+        }
+        if meta.capacity != capacity {
+            return Err(r.payload_error(format!(
+                "saved with a capacity of {} transitions, this run's replay_capacity is {capacity}: resume with the run's own config",
+                meta.capacity
+            )));
+        }
+        if meta.nstep == 0 || meta.nstep >= meta.capacity || !(0.0..=1.0).contains(&meta.discount) {
+            return Err(r.payload_error(format!(
+                "n-step {} or discount {} out of range (1 ≤ n < capacity, 0 ≤ discount ≤ 1)",
+                meta.nstep, meta.discount
             )));
         }
         let n = meta.stored.unwrap_or(meta.capacity);

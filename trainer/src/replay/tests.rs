@@ -336,18 +336,23 @@ fn saved_replay_loads_identically_and_damage_is_reported() {
     let dir = std::env::temp_dir().join(format!("d3rq-replay-{}", std::process::id()));
     let path = dir.join(REPLAY_FILE);
     replay.save(&path).unwrap();
-    let back = Replay::load(&path, PIX, 2).unwrap();
+    let back = Replay::load(&path, PIX, 2, 16).unwrap();
     let a = replay.sample(32, true, &mut Rng::new(1)).unwrap();
     let b = back.sample(32, true, &mut Rng::new(1)).unwrap();
     assert_eq!(a, b);
     assert_eq!(back.steps_added(), 12);
-    assert!(Replay::load(&path, PIX, 3)
+    assert!(Replay::load(&path, PIX, 3, 16)
         .unwrap_err()
         .to_string()
         .contains("3"));
+    // The capacity is the run's, never the file's: a file claiming another is refused.
+    assert!(Replay::load(&path, PIX, 2, 1 << 40)
+        .unwrap_err()
+        .to_string()
+        .contains("replay_capacity is 1099511627776"));
     let bytes = std::fs::read(&path).unwrap();
     std::fs::write(&path, &bytes[..bytes.len() - 3]).unwrap();
-    assert!(Replay::load(&path, PIX, 2)
+    assert!(Replay::load(&path, PIX, 2, 16)
         .unwrap_err()
         .to_string()
         .contains("truncated"));
@@ -378,13 +383,13 @@ fn saved_replay_holds_only_written_slots_and_old_full_files_still_load() {
     assert!(std::fs::metadata(&old).unwrap().len() > 1000 * slot);
     let expected = replay.sample(64, true, &mut Rng::new(3)).unwrap();
     for path in [&new, &old] {
-        let back = Replay::load(path, PIX, 2).unwrap();
+        let back = Replay::load(path, PIX, 2, 1000).unwrap();
         assert_eq!(back.len(), replay.len());
         assert_eq!(back.capacity(), 1000);
         assert_eq!(back.sample(64, true, &mut Rng::new(3)).unwrap(), expected);
     }
     // Slots after the saved ones are empty and stay usable: adding continues at the head.
-    let mut back = Replay::load(&new, PIX, 2).unwrap();
+    let mut back = Replay::load(&new, PIX, 2, 1000).unwrap();
     replay
         .add_episode(&pixel_episode(3, &[5.0; 4], &[1.0; 4]))
         .unwrap();

@@ -169,7 +169,12 @@ impl Session {
             CsvLog::truncate_after(&dir.join(EVAL_CSV), last_eval_frame)?;
             let saved = dir.join(REPLAY_FILE);
             if ckpt.state.has_replay && saved.exists() {
-                replay = Some(Replay::load(&saved, layout, probe.action_dim())?);
+                replay = Some(Replay::load(
+                    &saved,
+                    layout,
+                    probe.action_dim(),
+                    config.replay_capacity,
+                )?);
             }
         }
         let resumed_replay = replay.is_some();
