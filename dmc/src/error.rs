@@ -55,6 +55,9 @@ pub enum Error {
         /// Why.
         reason: String,
     },
+    /// Pixel env options outside what can be built (checked before anything is allocated).
+    #[error("pixel env options: {0}")]
+    PixelOptions(String),
     /// A worker of a vectorised env (thread or process) could not start, died, or answered
     /// what the protocol does not allow.
     #[error("{worker}: {reason}")]

@@ -8,7 +8,7 @@ use mujoco::{Camera, RenderOptions, Renderer};
 
 use crate::action::ActionScale;
 use crate::env::Env;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::state_env::{repeat_step, AgentStep};
 use crate::task::TaskDef;
 
@@ -47,6 +47,24 @@ impl Look {
             _ => None,
         }
     }
+}
+
+/// The largest frame stack [`PixelEnv::new`] builds (DrQ-v2 stacks 3).
+pub const MAX_FRAME_STACK: usize = 64;
+/// The largest action repeat [`PixelEnv::new`] accepts (an episode is 1000 control steps).
+pub const MAX_ACTION_REPEAT: usize = 1000;
+
+/// `len` zero bytes, or an error naming `what` when the memory is not there.
+fn zeroed_bytes(len: usize, what: &str) -> Result<Vec<u8>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(len).map_err(|_| {
+        Error::PixelOptions(format!(
+            "{what} needs {} MB, which cannot be allocated: ask for a smaller size or stack",
+            len >> 20
+        ))
+    })?;
+    v.resize(len, 0);
+    Ok(v)
 }
 
 /// How a pixel environment renders and stacks.
@@ -104,18 +122,31 @@ impl PixelEnv {
     /// The task `def` with models from `xml_dir`. Creates a GL context: make the env on
     /// the thread that will step it (or move it there before the first step).
     pub fn new(def: &'static TaskDef, xml_dir: &Path, options: PixelOptions) -> Result<PixelEnv> {
+        let stack = options.frame_stack.max(1);
+        if stack > MAX_FRAME_STACK || options.action_repeat > MAX_ACTION_REPEAT {
+            return Err(Error::PixelOptions(format!(
+                "frame_stack {} and action_repeat {} must be at most {MAX_FRAME_STACK} and                  {MAX_ACTION_REPEAT} (DrQ-v2 uses 3 and 2)",
+                options.frame_stack, options.action_repeat
+            )));
+        }
         let env = Env::new(def, xml_dir)?;
         let renderer = Renderer::new(env.physics().model(), options.render_options())?;
         let camera = Camera::Fixed(options.camera.unwrap_or(def.pixel_camera));
         let scale = ActionScale::new(env.action_spec());
         let frame_len = options.render_options().frame_len();
-        let stack = options.frame_stack.max(1);
+        // The renderer has refused sides beyond what OSMesa renders; a large side times a
+        // large stack can still be more memory than there is, which is an error, not an abort.
+        let mut frames = Vec::with_capacity(stack);
+        for _ in 0..stack {
+            frames.push(zeroed_bytes(frame_len, "a frame")?);
+        }
+        let stacked = zeroed_bytes(frame_len * stack, "the stacked observation")?;
         Ok(PixelEnv {
             action: vec![0.0; scale.len()],
-            rgb: vec![0; frame_len],
-            frames: vec![vec![0; frame_len]; stack],
+            rgb: zeroed_bytes(frame_len, "a frame")?,
+            frames,
             newest: 0,
-            stacked: vec![0; frame_len * stack],
+            stacked,
             env,
             renderer,
             camera,

@@ -73,6 +73,23 @@ fn frames_stack_oldest_first_with_the_first_repeated() {
 }
 
 #[test]
+fn absurd_stacks_and_repeats_are_refused_before_anything_is_allocated() {
+    let def = dmc::suite::get("cartpole_balance").unwrap();
+    for (frame_stack, action_repeat) in [(1 << 30, 2), (3, 1 << 31), (65, 2)] {
+        let opts = PixelOptions {
+            frame_stack,
+            action_repeat,
+            ..PixelOptions::default()
+        };
+        let err = PixelEnv::new(def, &xml_dir(), opts).err().expect("refused");
+        assert!(
+            matches!(err, dmc::Error::PixelOptions(_)) && err.to_string().contains("at most 64"),
+            "{err}"
+        );
+    }
+}
+
+#[test]
 fn action_repeat_sums_rewards_over_control_steps() {
     let def = dmc::suite::get("cartpole_swingup").unwrap();
     let mut wrapped = StateEnv::new(def, &xml_dir(), 2).unwrap();
