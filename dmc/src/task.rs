@@ -58,7 +58,61 @@ pub struct TaskDef {
     pub make: fn(&Model) -> Result<Box<dyn Task>>,
 }
 
+/// What every task of a domain shares (dm_control's domain module); [`Domain::task`] makes
+/// each task's [`TaskDef`], so a domain file lists its tasks as `DOMAIN.task(name, make)`.
+#[derive(Debug, Clone, Copy)]
+pub struct Domain {
+    /// dm_control's domain name, e.g. "cartpole".
+    pub name: &'static str,
+    /// The model (a task may take another with [`TaskDef::with_model`]).
+    pub model: ModelSource,
+    /// Seconds per control step; `None` means one physics step.
+    pub control_timestep: Option<f64>,
+    /// Episode length in seconds.
+    pub time_limit: f64,
+    /// Observation entries (a task may have others: [`TaskDef::with_observations`]).
+    pub observations: &'static [(&'static str, &'static [usize])],
+    /// The camera pixel observations use.
+    pub pixel_camera: usize,
+}
+
+impl Domain {
+    /// The task `task` of this domain, built by `make`.
+    pub const fn task(
+        self,
+        task: &'static str,
+        make: fn(&Model) -> Result<Box<dyn Task>>,
+    ) -> TaskDef {
+        TaskDef {
+            domain: self.name,
+            task,
+            model: self.model,
+            control_timestep: self.control_timestep,
+            time_limit: self.time_limit,
+            observations: self.observations,
+            pixel_camera: self.pixel_camera,
+            make,
+        }
+    }
+}
+
 impl TaskDef {
+    /// This task with its own observation entries.
+    pub const fn with_observations(
+        self,
+        observations: &'static [(&'static str, &'static [usize])],
+    ) -> TaskDef {
+        TaskDef {
+            observations,
+            ..self
+        }
+    }
+
+    /// This task with its own model.
+    pub const fn with_model(self, model: ModelSource) -> TaskDef {
+        TaskDef { model, ..self }
+    }
+
     /// "domain_task", the suite's name for it.
     pub fn name(&self) -> String {
         format!("{}_{}", self.domain, self.task)

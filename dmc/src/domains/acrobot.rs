@@ -11,28 +11,25 @@ use crate::physics::Physics;
 use crate::randomizers::norm;
 use crate::rewards::tolerance_default;
 use crate::rng::RandomState;
-use crate::task::{ModelSource, Task, TaskDef};
+use crate::task::{Domain, ModelSource, Task, TaskDef};
 
-const fn def(task: &'static str, make: fn(&Model) -> Result<Box<dyn Task>>) -> TaskDef {
-    TaskDef {
-        domain: "acrobot",
-        task,
-        model: ModelSource {
-            file: "acrobot.xml",
-            build: None,
-        },
-        control_timestep: None,
-        time_limit: 10.0,
-        observations: &[("orientations", &[4]), ("velocity", &[2])],
-        pixel_camera: 0,
-        make,
-    }
-}
+/// What the acrobot tasks share.
+const DOMAIN: Domain = Domain {
+    name: "acrobot",
+    model: ModelSource {
+        file: "acrobot.xml",
+        build: None,
+    },
+    control_timestep: None,
+    time_limit: 10.0,
+    observations: &[("orientations", &[4]), ("velocity", &[2])],
+    pixel_camera: 0,
+};
 
 /// The acrobot tasks.
 pub const TASKS: &[TaskDef] = &[
-    def("swingup", |m| Balance::boxed(m, false)),
-    def("swingup_sparse", |m| Balance::boxed(m, true)),
+    DOMAIN.task("swingup", |m| Balance::boxed(m, false)),
+    DOMAIN.task("swingup_sparse", |m| Balance::boxed(m, true)),
 ];
 
 struct Balance {

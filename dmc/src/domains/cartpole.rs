@@ -10,7 +10,7 @@ use crate::observation::ObsWriter;
 use crate::physics::Physics;
 use crate::rewards::{tolerance, tolerance_default, Sigmoid};
 use crate::rng::RandomState;
-use crate::task::{ModelSource, Task, TaskDef};
+use crate::task::{Domain, ModelSource, Task, TaskDef};
 
 const MODEL: ModelSource = ModelSource {
     file: "cartpole.xml",
@@ -18,25 +18,22 @@ const MODEL: ModelSource = ModelSource {
 };
 const OBSERVATIONS: &[(&str, &[usize])] = &[("position", &[3]), ("velocity", &[2])];
 
-const fn def(task: &'static str, make: fn(&Model) -> Result<Box<dyn Task>>) -> TaskDef {
-    TaskDef {
-        domain: "cartpole",
-        task,
-        model: MODEL,
-        control_timestep: None,
-        time_limit: 10.0,
-        observations: OBSERVATIONS,
-        pixel_camera: 0,
-        make,
-    }
-}
+/// What the cartpole tasks share.
+const DOMAIN: Domain = Domain {
+    name: "cartpole",
+    model: MODEL,
+    control_timestep: None,
+    time_limit: 10.0,
+    observations: OBSERVATIONS,
+    pixel_camera: 0,
+};
 
 /// The cartpole tasks.
 pub const TASKS: &[TaskDef] = &[
-    def("balance", |m| Balance::boxed(m, false, false)),
-    def("balance_sparse", |m| Balance::boxed(m, false, true)),
-    def("swingup", |m| Balance::boxed(m, true, false)),
-    def("swingup_sparse", |m| Balance::boxed(m, true, true)),
+    DOMAIN.task("balance", |m| Balance::boxed(m, false, false)),
+    DOMAIN.task("balance_sparse", |m| Balance::boxed(m, false, true)),
+    DOMAIN.task("swingup", |m| Balance::boxed(m, true, false)),
+    DOMAIN.task("swingup_sparse", |m| Balance::boxed(m, true, true)),
 ];
 
 struct Balance {

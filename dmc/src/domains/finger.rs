@@ -12,7 +12,7 @@ use crate::observation::ObsWriter;
 use crate::physics::Physics;
 use crate::randomizers::{norm, randomize_limited_and_rotational_joints};
 use crate::rng::RandomState;
-use crate::task::{ModelSource, Task, TaskDef};
+use crate::task::{Domain, ModelSource, Task, TaskDef};
 
 /// Seconds per control step (two physics steps of 0.01 s).
 const CONTROL_TIMESTEP: f64 = 0.02;
@@ -35,33 +35,28 @@ const TURN_OBSERVATIONS: &[(&str, &[usize])] = &[
     ("dist_to_target", &[]),
 ];
 
-const fn def(
-    task: &'static str,
-    observations: &'static [(&'static str, &'static [usize])],
-    make: fn(&Model) -> Result<Box<dyn Task>>,
-) -> TaskDef {
-    TaskDef {
-        domain: "finger",
-        task,
-        model: ModelSource {
-            file: "finger.xml",
-            build: None,
-        },
-        control_timestep: Some(CONTROL_TIMESTEP),
-        time_limit: 20.0,
-        observations,
-        pixel_camera: 0,
-        make,
-    }
-}
+/// What the finger tasks share (spin observes less than the turn tasks).
+const DOMAIN: Domain = Domain {
+    name: "finger",
+    model: ModelSource {
+        file: "finger.xml",
+        build: None,
+    },
+    control_timestep: Some(CONTROL_TIMESTEP),
+    time_limit: 20.0,
+    observations: TURN_OBSERVATIONS,
+    pixel_camera: 0,
+};
 
 /// The finger tasks.
 pub const TASKS: &[TaskDef] = &[
-    def("spin", SPIN_OBSERVATIONS, |m| Finger::boxed(m, Kind::Spin)),
-    def("turn_easy", TURN_OBSERVATIONS, |m| {
+    DOMAIN
+        .task("spin", |m| Finger::boxed(m, Kind::Spin))
+        .with_observations(SPIN_OBSERVATIONS),
+    DOMAIN.task("turn_easy", |m| {
         Finger::boxed(m, Kind::Turn(EASY_TARGET_SIZE))
     }),
-    def("turn_hard", TURN_OBSERVATIONS, |m| {
+    DOMAIN.task("turn_hard", |m| {
         Finger::boxed(m, Kind::Turn(HARD_TARGET_SIZE))
     }),
 ];

@@ -11,7 +11,7 @@ use crate::physics::Physics;
 use crate::randomizers::norm;
 use crate::rewards::tolerance_default;
 use crate::rng::RandomState;
-use crate::task::{ModelSource, Task, TaskDef};
+use crate::task::{Domain, ModelSource, Task, TaskDef};
 
 const MODEL: ModelSource = ModelSource {
     file: "fish.xml",
@@ -29,44 +29,31 @@ const JOINTS: [&str; 7] = [
     "finleft_pitch",
 ];
 
-const fn def(
-    task: &'static str,
-    observations: &'static [(&'static str, &'static [usize])],
-    make: fn(&Model) -> Result<Box<dyn Task>>,
-) -> TaskDef {
-    TaskDef {
-        domain: "fish",
-        task,
-        model: MODEL,
-        control_timestep: Some(0.04),
-        time_limit: 40.0,
-        observations,
-        pixel_camera: 0,
-        make,
-    }
-}
+/// What the fish tasks share (swim also observes the target).
+const DOMAIN: Domain = Domain {
+    name: "fish",
+    model: MODEL,
+    control_timestep: Some(0.04),
+    time_limit: 40.0,
+    observations: &[
+        ("joint_angles", &[7]),
+        ("upright", &[]),
+        ("velocity", &[13]),
+    ],
+    pixel_camera: 0,
+};
 
 /// The fish tasks.
 pub const TASKS: &[TaskDef] = &[
-    def(
-        "upright",
-        &[
-            ("joint_angles", &[7]),
-            ("upright", &[]),
-            ("velocity", &[13]),
-        ],
-        |m| Fish::boxed(m, false),
-    ),
-    def(
-        "swim",
-        &[
+    DOMAIN.task("upright", |m| Fish::boxed(m, false)),
+    DOMAIN
+        .task("swim", |m| Fish::boxed(m, true))
+        .with_observations(&[
             ("joint_angles", &[7]),
             ("upright", &[]),
             ("target", &[3]),
             ("velocity", &[13]),
-        ],
-        |m| Fish::boxed(m, true),
-    ),
+        ]),
 ];
 
 struct Fish {

@@ -11,7 +11,7 @@ use crate::physics::Physics;
 use crate::randomizers::randomize_limited_and_rotational_joints;
 use crate::rewards::{numpy_mean, tolerance, Sigmoid};
 use crate::rng::RandomState;
-use crate::task::{ModelSource, Task, TaskDef};
+use crate::task::{Domain, ModelSource, Task, TaskDef};
 
 const MODEL: ModelSource = ModelSource {
     file: "hopper.xml",
@@ -25,23 +25,20 @@ const STAND_HEIGHT: f64 = 0.6;
 /// Speed (m/s) above which the hop reward is 1.
 const HOP_SPEED: f64 = 2.0;
 
-const fn def(task: &'static str, make: fn(&Model) -> Result<Box<dyn Task>>) -> TaskDef {
-    TaskDef {
-        domain: "hopper",
-        task,
-        model: MODEL,
-        control_timestep: Some(0.02),
-        time_limit: 20.0,
-        observations: OBSERVATIONS,
-        pixel_camera: 0,
-        make,
-    }
-}
+/// What the hopper tasks share.
+const DOMAIN: Domain = Domain {
+    name: "hopper",
+    model: MODEL,
+    control_timestep: Some(0.02),
+    time_limit: 20.0,
+    observations: OBSERVATIONS,
+    pixel_camera: 0,
+};
 
 /// The hopper tasks.
 pub const TASKS: &[TaskDef] = &[
-    def("stand", |m| Hopper::boxed(m, false)),
-    def("hop", |m| Hopper::boxed(m, true)),
+    DOMAIN.task("stand", |m| Hopper::boxed(m, false)),
+    DOMAIN.task("hop", |m| Hopper::boxed(m, true)),
 ];
 
 struct Hopper {

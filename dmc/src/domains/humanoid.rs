@@ -12,7 +12,7 @@ use crate::physics::Physics;
 use crate::randomizers::{norm, randomize_limited_and_rotational_joints};
 use crate::rewards::{numpy_mean, tolerance, tolerance_default, Sigmoid};
 use crate::rng::RandomState;
-use crate::task::{ModelSource, Task, TaskDef};
+use crate::task::{Domain, ModelSource, Task, TaskDef};
 
 const MODEL: ModelSource = ModelSource {
     file: "humanoid.xml",
@@ -40,24 +40,21 @@ const MAX_RESET_TRIES: usize = 10_000;
 /// The bodies whose positions relative to the torso form `extremities`, in order.
 const EXTREMITIES: [&str; 4] = ["left_hand", "left_foot", "right_hand", "right_foot"];
 
-const fn def(task: &'static str, make: fn(&Model) -> Result<Box<dyn Task>>) -> TaskDef {
-    TaskDef {
-        domain: "humanoid",
-        task,
-        model: MODEL,
-        control_timestep: Some(0.025),
-        time_limit: 25.0,
-        observations: OBSERVATIONS,
-        pixel_camera: 0,
-        make,
-    }
-}
+/// What the humanoid tasks share.
+const DOMAIN: Domain = Domain {
+    name: "humanoid",
+    model: MODEL,
+    control_timestep: Some(0.025),
+    time_limit: 25.0,
+    observations: OBSERVATIONS,
+    pixel_camera: 0,
+};
 
 /// The humanoid tasks.
 pub const TASKS: &[TaskDef] = &[
-    def("stand", |m| Humanoid::boxed(m, 0.0)),
-    def("walk", |m| Humanoid::boxed(m, WALK_SPEED)),
-    def("run", |m| Humanoid::boxed(m, RUN_SPEED)),
+    DOMAIN.task("stand", |m| Humanoid::boxed(m, 0.0)),
+    DOMAIN.task("walk", |m| Humanoid::boxed(m, WALK_SPEED)),
+    DOMAIN.task("run", |m| Humanoid::boxed(m, RUN_SPEED)),
 ];
 
 struct Humanoid {

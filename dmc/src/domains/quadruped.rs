@@ -15,7 +15,7 @@ use crate::physics::Physics;
 use crate::randomizers::norm;
 use crate::rewards::{tolerance, Sigmoid};
 use crate::rng::RandomState;
-use crate::task::{ModelSource, Task, TaskDef};
+use crate::task::{Domain, ModelSource, Task, TaskDef};
 
 /// Seconds per control step (`_CONTROL_TIMESTEP`).
 const CONTROL_TIMESTEP: f64 = 0.02;
@@ -38,41 +38,28 @@ const OBSERVATIONS: &[(&str, &[usize])] = &[
     ("force_torque", &[24]),
 ];
 
-const fn def(
-    task: &'static str,
-    model: ModelSource,
-    make: fn(&Model) -> Result<Box<dyn Task>>,
-) -> TaskDef {
-    TaskDef {
-        domain: "quadruped",
-        task,
-        model,
-        control_timestep: Some(CONTROL_TIMESTEP),
-        time_limit: TIME_LIMIT,
-        observations: OBSERVATIONS,
-        pixel_camera: 2,
-        make,
-    }
-}
+/// What the quadruped tasks share (each builds its own floor: walk's and run's models differ).
+const DOMAIN: Domain = Domain {
+    name: "quadruped",
+    model: ModelSource {
+        file: "quadruped_walk.xml",
+        build: Some(|dir| Ok(SuiteModel::QuadrupedWalk.xml(dir)?)),
+    },
+    control_timestep: Some(CONTROL_TIMESTEP),
+    time_limit: TIME_LIMIT,
+    observations: OBSERVATIONS,
+    pixel_camera: 2,
+};
 
 /// The quadruped tasks.
 pub const TASKS: &[TaskDef] = &[
-    def(
-        "walk",
-        ModelSource {
-            file: "quadruped_walk.xml",
-            build: Some(|dir| Ok(SuiteModel::QuadrupedWalk.xml(dir)?)),
-        },
-        |m| Move::boxed(m, "quadruped_walk", WALK_SPEED),
-    ),
-    def(
-        "run",
-        ModelSource {
+    DOMAIN.task("walk", |m| Move::boxed(m, "quadruped_walk", WALK_SPEED)),
+    DOMAIN
+        .task("run", |m| Move::boxed(m, "quadruped_run", RUN_SPEED))
+        .with_model(ModelSource {
             file: "quadruped_run.xml",
             build: Some(|dir| Ok(SuiteModel::QuadrupedRun.xml(dir)?)),
-        },
-        |m| Move::boxed(m, "quadruped_run", RUN_SPEED),
-    ),
+        }),
 ];
 
 struct Move {

@@ -12,33 +12,30 @@ use crate::physics::Physics;
 use crate::randomizers::{norm, randomize_limited_and_rotational_joints};
 use crate::rewards::tolerance_default;
 use crate::rng::RandomState;
-use crate::task::{ModelSource, Task, TaskDef};
+use crate::task::{Domain, ModelSource, Task, TaskDef};
 
 /// Target radius of `easy` (the XML's own value).
 const BIG_TARGET: f64 = 0.05;
 /// Target radius of `hard`.
 const SMALL_TARGET: f64 = 0.015;
 
-const fn def(task: &'static str, make: fn(&Model) -> Result<Box<dyn Task>>) -> TaskDef {
-    TaskDef {
-        domain: "reacher",
-        task,
-        model: ModelSource {
-            file: "reacher.xml",
-            build: None,
-        },
-        control_timestep: None,
-        time_limit: 20.0,
-        observations: &[("position", &[2]), ("to_target", &[2]), ("velocity", &[2])],
-        pixel_camera: 0,
-        make,
-    }
-}
+/// What the reacher tasks share.
+const DOMAIN: Domain = Domain {
+    name: "reacher",
+    model: ModelSource {
+        file: "reacher.xml",
+        build: None,
+    },
+    control_timestep: None,
+    time_limit: 20.0,
+    observations: &[("position", &[2]), ("to_target", &[2]), ("velocity", &[2])],
+    pixel_camera: 0,
+};
 
 /// The reacher tasks.
 pub const TASKS: &[TaskDef] = &[
-    def("easy", |m| Reacher::boxed(m, BIG_TARGET)),
-    def("hard", |m| Reacher::boxed(m, SMALL_TARGET)),
+    DOMAIN.task("easy", |m| Reacher::boxed(m, BIG_TARGET)),
+    DOMAIN.task("hard", |m| Reacher::boxed(m, SMALL_TARGET)),
 ];
 
 struct Reacher {

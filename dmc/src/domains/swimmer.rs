@@ -13,7 +13,7 @@ use crate::physics::Physics;
 use crate::randomizers::{norm, randomize_limited_and_rotational_joints};
 use crate::rewards::{tolerance, Sigmoid};
 use crate::rng::RandomState;
-use crate::task::{ModelSource, Task, TaskDef};
+use crate::task::{Domain, ModelSource, Task, TaskDef};
 
 /// Seconds per control step (`_CONTROL_TIMESTEP`).
 const CONTROL_TIMESTEP: f64 = 0.03;
@@ -43,33 +43,28 @@ const OBSERVATIONS_15: &[(&str, &[usize])] = &[
 
 /// The swimmer tasks.
 pub const TASKS: &[TaskDef] = &[
-    TaskDef {
-        domain: "swimmer",
-        task: "swimmer6",
-        model: ModelSource {
-            file: "swimmer6.xml",
-            build: Some(|dir| Ok(SuiteModel::Swimmer6.xml(dir)?)),
-        },
-        control_timestep: Some(CONTROL_TIMESTEP),
-        time_limit: TIME_LIMIT,
-        observations: OBSERVATIONS_6,
-        pixel_camera: 0,
-        make: Swimmer::boxed,
-    },
-    TaskDef {
-        domain: "swimmer",
-        task: "swimmer15",
-        model: ModelSource {
+    DOMAIN.task("swimmer6", Swimmer::boxed),
+    DOMAIN
+        .task("swimmer15", Swimmer::boxed)
+        .with_model(ModelSource {
             file: "swimmer15.xml",
             build: Some(|dir| Ok(SuiteModel::Swimmer15.xml(dir)?)),
-        },
-        control_timestep: Some(CONTROL_TIMESTEP),
-        time_limit: TIME_LIMIT,
-        observations: OBSERVATIONS_15,
-        pixel_camera: 0,
-        make: Swimmer::boxed,
-    },
+        })
+        .with_observations(OBSERVATIONS_15),
 ];
+
+/// What the swimmer tasks share (swimmer15's model and observations are its own).
+const DOMAIN: Domain = Domain {
+    name: "swimmer",
+    model: ModelSource {
+        file: "swimmer6.xml",
+        build: Some(|dir| Ok(SuiteModel::Swimmer6.xml(dir)?)),
+    },
+    control_timestep: Some(CONTROL_TIMESTEP),
+    time_limit: TIME_LIMIT,
+    observations: OBSERVATIONS_6,
+    pixel_camera: 0,
+};
 
 struct Swimmer {
     head: usize,

@@ -11,7 +11,7 @@ use crate::physics::Physics;
 use crate::randomizers::randomize_limited_and_rotational_joints;
 use crate::rewards::{tolerance, tolerance_default, Sigmoid};
 use crate::rng::RandomState;
-use crate::task::{ModelSource, Task, TaskDef};
+use crate::task::{Domain, ModelSource, Task, TaskDef};
 
 const MODEL: ModelSource = ModelSource {
     file: "walker.xml",
@@ -26,24 +26,21 @@ const STAND_HEIGHT: f64 = 1.2;
 const WALK_SPEED: f64 = 1.0;
 const RUN_SPEED: f64 = 8.0;
 
-const fn def(task: &'static str, make: fn(&Model) -> Result<Box<dyn Task>>) -> TaskDef {
-    TaskDef {
-        domain: "walker",
-        task,
-        model: MODEL,
-        control_timestep: Some(0.025),
-        time_limit: 25.0,
-        observations: OBSERVATIONS,
-        pixel_camera: 0,
-        make,
-    }
-}
+/// What the walker tasks share.
+const DOMAIN: Domain = Domain {
+    name: "walker",
+    model: MODEL,
+    control_timestep: Some(0.025),
+    time_limit: 25.0,
+    observations: OBSERVATIONS,
+    pixel_camera: 0,
+};
 
 /// The walker tasks.
 pub const TASKS: &[TaskDef] = &[
-    def("stand", |m| PlanarWalker::boxed(m, 0.0)),
-    def("walk", |m| PlanarWalker::boxed(m, WALK_SPEED)),
-    def("run", |m| PlanarWalker::boxed(m, RUN_SPEED)),
+    DOMAIN.task("stand", |m| PlanarWalker::boxed(m, 0.0)),
+    DOMAIN.task("walk", |m| PlanarWalker::boxed(m, WALK_SPEED)),
+    DOMAIN.task("run", |m| PlanarWalker::boxed(m, RUN_SPEED)),
 ];
 
 struct PlanarWalker {
