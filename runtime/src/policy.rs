@@ -301,184 +301,257 @@ impl Policy {
     }
 }
 
-impl PolicyModel {
-    /// Loads, checks and prepares the policy in `path`.
-    pub fn load(path: &Path, opts: &LoadOptions) -> Result<Arc<PolicyModel>> {
-        let file = ModelFile::read(path)?;
-        let p = || path.to_path_buf();
-        let sig = |what: String| RuntimeError::BadSignature { path: p(), what };
+/// What a file's signature says the policy is: from its d3rq metadata, or from the caller
+/// and the graph's input for a foreign file.
+struct Signature {
+    obs_kind: ObsKind,
+    task: Option<String>,
+    /// The input shape with batch 1.
+    input_shape: Vec<usize>,
+    /// The action size the output declares, if it declares one.
+    declared_action: Option<usize>,
+}
 
-        // What the policy is: from the metadata, or from the caller for a foreign file.
-        let (obs_kind, task, input_shape) = match &file.metadata {
-            Some(meta) => {
-                if let Some(want) = &opts.task {
-                    if *want != meta.task {
-                        return Err(RuntimeError::TaskMismatch {
-                            path: p(),
-                            expected: want.clone(),
-                            found: meta.task.clone(),
-                        });
-                    }
+/// The engines built for a graph: the native program (or why not) and tract's plan (when
+/// it runs the policy or checks the native program).
+struct Engines {
+    isa: Isa,
+    native: std::result::Result<Program, String>,
+    tract: Option<TractEngine>,
+}
+
+fn bad_signature(path: &Path, what: String) -> RuntimeError {
+    RuntimeError::BadSignature {
+        path: path.to_path_buf(),
+        what,
+    }
+}
+
+fn prepare_error(path: &Path, reason: String) -> RuntimeError {
+    RuntimeError::Prepare {
+        path: path.to_path_buf(),
+        reason,
+    }
+}
+
+/// Reads what the policy is and checks it against what the caller asked for: the task and
+/// observation kind, a batch of 1, an output of shape [1, A].
+fn resolve_signature(file: &ModelFile, path: &Path, opts: &LoadOptions) -> Result<Signature> {
+    let sig = |what: String| bad_signature(path, what);
+    let (obs_kind, task, input_shape) = match &file.metadata {
+        Some(meta) => {
+            if let Some(want) = &opts.task {
+                if *want != meta.task {
+                    return Err(RuntimeError::TaskMismatch {
+                        path: path.to_path_buf(),
+                        expected: want.clone(),
+                        found: meta.task.clone(),
+                    });
                 }
-                if let Some(want) = opts.obs_kind {
-                    if want != meta.obs_kind {
-                        return Err(RuntimeError::ObsKindMismatch {
-                            path: p(),
-                            expected: want,
-                            found: meta.obs_kind,
-                        });
-                    }
-                }
-                (meta.obs_kind, Some(meta.task.clone()), meta.input_shape())
             }
-            None => {
-                let kind = opts.obs_kind.or_else(|| model_file::guess_obs_kind(&file.input_dims)).ok_or_else(|| {
-                    sig(format!(
-                        "the file has no d3rq metadata and its input `{}` {} is neither [N, C, H, W] pixels nor [N, S] state; say which observation kind it takes",
-                        file.input_name,
-                        format_dims(&file.input_dims)
-                    ))
-                })?;
-                if file.input_dims.len() != kind.rank() + 1 {
-                    return Err(sig(format!(
-                        "{kind} observations need an input of rank {}, `{}` is {}",
-                        kind.rank() + 1,
-                        file.input_name,
-                        format_dims(&file.input_dims)
-                    )));
+            if let Some(want) = opts.obs_kind {
+                if want != meta.obs_kind {
+                    return Err(RuntimeError::ObsKindMismatch {
+                        path: path.to_path_buf(),
+                        expected: want,
+                        found: meta.obs_kind,
+                    });
                 }
-                if kind == ObsKind::State && file.input_type != ElemType::F32 {
-                    return Err(sig(format!(
-                        "state input `{}` must be float32",
-                        file.input_name
-                    )));
-                }
-                let mut shape = Vec::with_capacity(file.input_dims.len());
-                for (i, d) in file.input_dims.iter().enumerate() {
-                    match (i, d) {
-                        (_, Some(d)) => shape.push(*d),
-                        (0, None) => shape.push(1),
-                        (i, None) => {
-                            return Err(sig(format!(
-                                "input `{}` {} has a symbolic dimension {i}; only the batch dimension may be symbolic",
-                                file.input_name,
-                                format_dims(&file.input_dims)
-                            )))
-                        }
-                    }
-                }
-                (kind, opts.task.clone(), shape)
             }
-        };
-        if input_shape[0] != 1 {
+            (meta.obs_kind, Some(meta.task.clone()), meta.input_shape())
+        }
+        None => {
+            let kind = foreign_obs_kind(file, opts).map_err(sig)?;
+            (
+                kind,
+                opts.task.clone(),
+                foreign_input_shape(file).map_err(sig)?,
+            )
+        }
+    };
+    if input_shape[0] != 1 {
+        return Err(sig(format!(
+            "input `{}` has a fixed batch of {}; a policy acts on one observation (batch 1 or symbolic)",
+            file.input_name, input_shape[0]
+        )));
+    }
+    let declared_action = match file.output_dims.as_slice() {
+        [b, a] if b.is_none_or(|b| b == 1) => *a,
+        dims => {
             return Err(sig(format!(
-                "input `{}` has a fixed batch of {}; a policy acts on one observation (batch 1 or symbolic)",
-                file.input_name, input_shape[0]
+                "output `{}` is {}; a policy outputs [1, A] (or [N, A])",
+                file.output_name,
+                format_dims(dims)
+            )))
+        }
+    };
+    Ok(Signature {
+        obs_kind,
+        task,
+        input_shape,
+        declared_action,
+    })
+}
+
+/// The observation kind of a file without metadata: the caller's, or guessed from the rank.
+fn foreign_obs_kind(file: &ModelFile, opts: &LoadOptions) -> std::result::Result<ObsKind, String> {
+    let kind = opts
+        .obs_kind
+        .or_else(|| model_file::guess_obs_kind(&file.input_dims))
+        .ok_or_else(|| {
+            format!(
+                "the file has no d3rq metadata and its input `{}` {} is neither [N, C, H, W] pixels nor [N, S] state; say which observation kind it takes",
+                file.input_name,
+                format_dims(&file.input_dims)
+            )
+        })?;
+    if file.input_dims.len() != kind.rank() + 1 {
+        return Err(format!(
+            "{kind} observations need an input of rank {}, `{}` is {}",
+            kind.rank() + 1,
+            file.input_name,
+            format_dims(&file.input_dims)
+        ));
+    }
+    if kind == ObsKind::State && file.input_type != ElemType::F32 {
+        return Err(format!("state input `{}` must be float32", file.input_name));
+    }
+    Ok(kind)
+}
+
+/// The input shape of a file without metadata, a symbolic batch read as 1.
+fn foreign_input_shape(file: &ModelFile) -> std::result::Result<Vec<usize>, String> {
+    let mut shape = Vec::with_capacity(file.input_dims.len());
+    for (i, d) in file.input_dims.iter().enumerate() {
+        match (i, d) {
+            (_, Some(d)) => shape.push(*d),
+            (0, None) => shape.push(1),
+            (i, None) => {
+                return Err(format!(
+                    "input `{}` {} has a symbolic dimension {i}; only the batch dimension may be symbolic",
+                    file.input_name,
+                    format_dims(&file.input_dims)
+                ))
+            }
+        }
+    }
+    Ok(shape)
+}
+
+/// Compiles the native program (unless the caller or this CPU rules it out) and builds
+/// tract's plan where it is needed: to run the policy, or to check the native program.
+fn build_engines(
+    file: &ModelFile,
+    path: &Path,
+    opts: &LoadOptions,
+    input_shape: &[usize],
+) -> Result<Engines> {
+    let graph = file.proto.graph.as_ref().expect("checked by ModelFile");
+    let dir = path.parent().and_then(|d| d.to_str());
+    let isa = kernels::selected_isa().map_err(|reason| prepare_error(path, reason))?;
+    let native = match opts.engine {
+        EngineChoice::Tract => Err("tract engine requested".to_string()),
+        // Measured on the DrQ-v2 actor (runtime/README, "Kernel paths"): the portable
+        // kernels are several times slower than tract, so `auto` does not pick them.
+        EngineChoice::Auto if isa == Isa::Portable => Err(if Isa::best() == Isa::Portable {
+            "this CPU has neither AVX-512 nor AVX2+FMA, and the native engine's portable \
+             kernels are slower than tract"
+                .to_string()
+        } else {
+            "D3RQ_RUNTIME_ISA=portable, and the portable kernels are slower than tract \
+             (--engine native runs them anyway)"
+                .to_string()
+        }),
+        _ => compile::compile(
+            graph,
+            dir,
+            &file.input_name,
+            file.input_type == ElemType::U8,
+            input_shape,
+            &file.output_name,
+        )
+        .map_err(|compile::Unsupported(m)| m),
+    };
+    if let (EngineChoice::Native, Err(why)) = (opts.engine, &native) {
+        return Err(prepare_error(
+            path,
+            format!("the native engine cannot run this graph: {why}"),
+        ));
+    }
+    let tract = if native.is_err() || opts.verify {
+        let parsed = crate::engine::guard_tract("parsing the graph", || {
+            tract_onnx::onnx().parse(&file.proto, dir)
+        })
+        .map_err(|e| prepare_error(path, format!("{e:#}")))?;
+        if !parsed.unresolved_inputs.is_empty() {
+            return Err(prepare_error(
+                path,
+                format!("unresolved inputs {:?}", parsed.unresolved_inputs),
+            ));
+        }
+        Some(
+            TractEngine::new(parsed.model, file.input_type, input_shape)
+                .map_err(|e| prepare_error(path, format!("{e:#}")))?,
+        )
+    } else {
+        None
+    };
+    Ok(Engines { isa, native, tract })
+}
+
+/// The action size the graph computes, checked against what its output and its metadata
+/// declare.
+fn check_action_dim(
+    file: &ModelFile,
+    path: &Path,
+    signature: &Signature,
+    engines: &Engines,
+) -> Result<usize> {
+    let sig = |what: String| bad_signature(path, what);
+    let action_dim = match &engines.native {
+        Ok(prog) => prog.output.1,
+        Err(_) => {
+            let t = engines.tract.as_ref().expect("built when native failed");
+            let fact = t
+                .plan()
+                .model()
+                .output_fact(0)
+                .map_err(|e| sig(format!("{e:#}")))?;
+            fact.shape
+                .as_concrete()
+                .map(|s| s.iter().product())
+                .ok_or_else(|| sig("output shape is not fixed".into()))?
+        }
+    };
+    if let Some(a) = signature.declared_action {
+        if a != action_dim {
+            return Err(sig(format!(
+                "output `{}` declares {a} actions but computes {action_dim}",
+                file.output_name
             )));
         }
-        let declared_action = match file.output_dims.as_slice() {
-            [b, a] if b.is_none_or(|b| b == 1) => *a,
-            dims => {
-                return Err(sig(format!(
-                    "output `{}` is {}; a policy outputs [1, A] (or [N, A])",
-                    file.output_name,
-                    format_dims(dims)
-                )))
-            }
-        };
-
-        let graph = file.proto.graph.as_ref().expect("checked by ModelFile");
-        let dir = path.parent().and_then(|d| d.to_str());
-        let isa = kernels::selected_isa()
-            .map_err(|reason| RuntimeError::Prepare { path: p(), reason })?;
-        let native = match opts.engine {
-            EngineChoice::Tract => Err("tract engine requested".to_string()),
-            // Measured on the DrQ-v2 actor (runtime/README, "Kernel paths"): the portable
-            // kernels are several times slower than tract, so `auto` does not pick them.
-            EngineChoice::Auto if isa == Isa::Portable => Err(if Isa::best() == Isa::Portable {
-                "this CPU has neither AVX-512 nor AVX2+FMA, and the native engine's portable \
-                 kernels are slower than tract"
-                    .to_string()
-            } else {
-                "D3RQ_RUNTIME_ISA=portable, and the portable kernels are slower than tract \
-                 (--engine native runs them anyway)"
-                    .to_string()
-            }),
-            _ => compile::compile(
-                graph,
-                dir,
-                &file.input_name,
-                file.input_type == ElemType::U8,
-                &input_shape,
-                &file.output_name,
-            )
-            .map_err(|compile::Unsupported(m)| m),
-        };
-        if let (EngineChoice::Native, Err(why)) = (opts.engine, &native) {
-            return Err(RuntimeError::Prepare {
-                path: p(),
-                reason: format!("the native engine cannot run this graph: {why}"),
-            });
+    }
+    if let Some(meta) = &file.metadata {
+        if meta.action_dim() != action_dim {
+            return Err(sig(format!(
+                "the metadata has {} action bounds but the graph outputs {action_dim} actions",
+                meta.action_dim()
+            )));
         }
-        let need_tract = native.is_err() || opts.verify;
-        let tract = if need_tract {
-            let parsed = crate::engine::guard_tract("parsing the graph", || {
-                tract_onnx::onnx().parse(&file.proto, dir)
-            })
-            .map_err(|e| RuntimeError::Prepare {
-                path: p(),
-                reason: format!("{e:#}"),
-            })?;
-            if !parsed.unresolved_inputs.is_empty() {
-                return Err(RuntimeError::Prepare {
-                    path: p(),
-                    reason: format!("unresolved inputs {:?}", parsed.unresolved_inputs),
-                });
-            }
-            Some(
-                TractEngine::new(parsed.model, file.input_type, &input_shape).map_err(|e| {
-                    RuntimeError::Prepare {
-                        path: p(),
-                        reason: format!("{e:#}"),
-                    }
-                })?,
-            )
-        } else {
-            None
-        };
+    }
+    Ok(action_dim)
+}
 
-        let action_dim = match &native {
-            Ok(prog) => prog.output.1,
-            Err(_) => {
-                let t = tract.as_ref().expect("built when native failed");
-                let fact = t
-                    .plan()
-                    .model()
-                    .output_fact(0)
-                    .map_err(|e| sig(format!("{e:#}")))?;
-                fact.shape
-                    .as_concrete()
-                    .map(|s| s.iter().product())
-                    .ok_or_else(|| sig("output shape is not fixed".into()))?
-            }
-        };
-        if let Some(a) = declared_action {
-            if a != action_dim {
-                return Err(sig(format!(
-                    "output `{}` declares {a} actions but computes {action_dim}",
-                    file.output_name
-                )));
-            }
-        }
-        if let Some(meta) = &file.metadata {
-            if meta.action_dim() != action_dim {
-                return Err(sig(format!(
-                    "the metadata has {} action bounds but the graph outputs {action_dim} actions",
-                    meta.action_dim()
-                )));
-            }
-        }
+impl PolicyModel {
+    /// Loads, checks and prepares the policy in `path`: its signature, its engines, its
+    /// outputs, then (native engine, `verify`) one observation through both engines.
+    pub fn load(path: &Path, opts: &LoadOptions) -> Result<Arc<PolicyModel>> {
+        let file = ModelFile::read(path)?;
+        let signature = resolve_signature(&file, path, opts)?;
+        let engines = build_engines(&file, path, opts, &signature.input_shape)?;
+        let action_dim = check_action_dim(&file, path, &signature, &engines)?;
 
+        let Engines { isa, native, tract } = engines;
         let (engine, native_unavailable, native) = match native {
             Ok(prog) => (EngineKind::Native, None, Some(prog)),
             Err(why) => (EngineKind::Tract, Some(why), None),
@@ -487,16 +560,16 @@ impl PolicyModel {
             (Some(t), EngineKind::Tract) => t.unoptimised().map(str::to_string),
             _ => None,
         };
-        let model = Arc::new(PolicyModel {
+        let mut model = Arc::new(PolicyModel {
             info: PolicyInfo {
-                path: p(),
+                path: path.to_path_buf(),
                 input_name: file.input_name.clone(),
                 output_name: file.output_name.clone(),
                 input_type: file.input_type,
-                input_shape,
+                input_shape: signature.input_shape,
                 action_dim,
-                obs_kind,
-                task,
+                obs_kind: signature.obs_kind,
+                task: signature.task,
                 metadata: file.metadata.clone(),
                 engine,
                 native_unavailable,
@@ -510,7 +583,6 @@ impl PolicyModel {
                 None
             },
         });
-        let mut model = model;
         if engine == EngineKind::Native && model.tract.is_some() {
             model.verify_against_tract()?;
             // The check is done: do not keep a second copy of the weights in memory.
