@@ -14,7 +14,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use runtime::contract::{self, ObsKind, PolicyMetadata};
+use runtime::contract::{self, PolicyMetadata};
 use tch::Device;
 use trainer::agent::{AgentSpec, ObsShape, Policy};
 use trainer::config::{Config, UserLayers};
@@ -49,51 +49,30 @@ fn main() -> Result<()> {
     })?;
     let env = dmc::Env::new(dmc::suite::get(&args.task)?, &trainer::env::xml_dir())?;
     let bounds = env.action_spec();
-    let (obs, kind, shape, stack) = if args.obs == "pixels" {
-        let side = dmc::PixelOptions::default().size as usize;
-        let c = contract::CHANNELS_PER_FRAME * config.frame_stack;
-        let obs = ObsShape::Pixels {
-            channels: c as i64,
-            height: side as i64,
-            width: side as i64,
-        };
-        (
-            obs,
-            ObsKind::Pixels,
-            vec![c, side, side],
-            config.frame_stack,
-        )
+    let obs = if args.obs == "pixels" {
+        let side = dmc::PixelOptions::default().size as i64;
+        ObsShape::Pixels {
+            channels: (contract::CHANNELS_PER_FRAME * config.frame_stack) as i64,
+            height: side,
+            width: side,
+        }
     } else {
-        let s = env.observation_spec().len;
-        (
-            ObsShape::State { dim: s as i64 },
-            ObsKind::State,
-            vec![s],
-            1,
-        )
+        ObsShape::State {
+            dim: env.observation_spec().len as i64,
+        }
     };
+    let (kind, shape, stack) = obs.contract_form();
     tch::manual_seed(args.seed as i64);
     let policy = Policy::new(
         AgentSpec::from_config(&config, obs, bounds.len()),
         Device::Cpu,
     );
-    tch::no_grad(|| {
-        for (name, mut t) in policy.named_weights() {
-            if name.ends_with(".bias") {
-                t.copy_(&(t.randn_like() * 0.1));
-            } else if name == "actor.trunk.1.weight" {
-                t.copy_(&(t.randn_like() * 0.2 + 1.0));
-            } else if name == "actor.policy.4.weight" {
-                // Spread the actions over tanh's range (at init they stay within ~±0.1).
-                let _ = t.g_mul_scalar_(6.0);
-            }
-        }
-    });
+    policy.spread_weights();
     let meta = PolicyMetadata {
         task: args.task.clone(),
         obs_kind: kind,
         obs_shape: shape,
-        frame_stack: stack as u32,
+        frame_stack: stack,
         action_repeat: config.action_repeat as u32,
         action_low: bounds.minimum.iter().map(|&v| v as f32).collect(),
         action_high: bounds.maximum.iter().map(|&v| v as f32).collect(),

@@ -87,17 +87,7 @@ fn f32_spec(config: &Config, obs: ObsShape, actions: usize) -> AgentSpec {
 fn random_policy_with(spec: AgentSpec, seed: i64) -> Policy {
     tch::manual_seed(seed);
     let policy = Policy::new(spec, Device::Cpu);
-    tch::no_grad(|| {
-        for (name, mut t) in policy.named_weights() {
-            if name.ends_with(".bias") {
-                t.copy_(&(t.randn_like() * 0.1));
-            } else if name == "actor.trunk.1.weight" {
-                t.copy_(&(t.randn_like() * 0.2 + 1.0));
-            } else if name == "actor.policy.4.weight" {
-                let _ = t.g_mul_scalar_(6.0);
-            }
-        }
-    });
+    policy.spread_weights();
     policy
 }
 
@@ -105,18 +95,7 @@ fn metadata(task: &str, obs: ObsShape, actions: usize) -> PolicyMetadata {
     let env = task_env(task);
     let spec = env.action_spec();
     assert_eq!(spec.len(), actions);
-    let (obs_kind, obs_shape, frame_stack) = match obs {
-        ObsShape::Pixels {
-            channels,
-            height,
-            width,
-        } => (
-            ObsKind::Pixels,
-            vec![channels as usize, height as usize, width as usize],
-            (channels / 3) as u32,
-        ),
-        ObsShape::State { dim } => (ObsKind::State, vec![dim as usize], 1),
-    };
+    let (obs_kind, obs_shape, frame_stack) = obs.contract_form();
     PolicyMetadata {
         task: task.into(),
         obs_kind,

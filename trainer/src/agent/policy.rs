@@ -163,6 +163,26 @@ pub struct HostWeights {
 }
 
 impl Policy {
+    /// Gives every parameter of a fresh (orthogonally initialised) policy an effect on its
+    /// actions, from the global libtorch seed: random biases and LayerNorm gains around 1
+    /// (they start at 0 and 1), and the last actor layer scaled 6× so the actions spread over
+    /// tanh's range as a trained policy's do (at init they stay within about ±0.1). For the
+    /// exporter's tests and demos of untrained policies: a transposed, swapped or dropped
+    /// bias or norm parameter then changes the output.
+    pub fn spread_weights(&self) {
+        tch::no_grad(|| {
+            for (name, mut t) in self.named_weights() {
+                if name.ends_with(".bias") {
+                    t.copy_(&(t.randn_like() * 0.1));
+                } else if name == "actor.trunk.1.weight" {
+                    t.copy_(&(t.randn_like() * 0.2 + 1.0));
+                } else if name == "actor.policy.4.weight" {
+                    let _ = t.g_mul_scalar_(6.0);
+                }
+            }
+        });
+    }
+
     /// Copies the weights to host memory.
     pub fn host_weights(&self) -> Result<HostWeights, TchError> {
         let tensors = tch::no_grad(|| {

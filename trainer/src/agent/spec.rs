@@ -23,6 +23,23 @@ pub enum ObsShape {
 }
 
 impl ObsShape {
+    /// The observation as the runtime's contract describes it (the exported file's metadata):
+    /// kind, shape without the batch dimension, and frames stacked (3 channels each).
+    pub fn contract_form(&self) -> (runtime::ObsKind, Vec<usize>, u32) {
+        match *self {
+            ObsShape::Pixels {
+                channels,
+                height,
+                width,
+            } => (
+                runtime::ObsKind::Pixels,
+                vec![channels as usize, height as usize, width as usize],
+                (channels as usize / runtime::contract::CHANNELS_PER_FRAME) as u32,
+            ),
+            ObsShape::State { dim } => (runtime::ObsKind::State, vec![dim as usize], 1),
+        }
+    }
+
     /// The shape of a batch of `b` observations.
     pub fn batch_shape(&self, b: i64) -> Vec<i64> {
         match *self {

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use runtime::contract::{self, ObsKind, PolicyMetadata};
+use runtime::contract::{self, PolicyMetadata};
 use tch::{Device, Tensor};
 
 use super::error::ExportError;
@@ -113,18 +113,7 @@ pub fn load_source(
         None => path.parent().map(Path::to_path_buf).unwrap_or_default(),
     };
     let last_eval_return = last_eval_return(&log_dir.join(EVAL_CSV), ckpt.state.last_eval_frame);
-    let (obs_kind, obs_shape, frame_stack) = match obs {
-        ObsShape::Pixels {
-            channels,
-            height,
-            width,
-        } => (
-            ObsKind::Pixels,
-            vec![channels as usize, height as usize, width as usize],
-            config.frame_stack as u32,
-        ),
-        ObsShape::State { dim } => (ObsKind::State, vec![dim as usize], 1),
-    };
+    let (obs_kind, obs_shape, frame_stack) = obs.contract_form();
     let metadata = PolicyMetadata {
         task: config.task.clone(),
         obs_kind,
