@@ -1,57 +1,39 @@
-//! A small, seedable, serialisable random number generator (xoshiro256++ seeded by SplitMix64).
+//! A small, seedable, serialisable random number generator: `rand_xoshiro`'s xoshiro256++
+//! seeded by SplitMix64, with the draws training needs.
 //!
 //! Every random draw of training that must survive a checkpoint (replay sampling, augmentation
 //! shifts, exploration and target-policy noise) comes from one of these, so its whole state is
-//! four `u64`s that a checkpoint stores and a resume restores exactly.
+//! four `u64`s that a checkpoint stores (as `{"s": [..]}`) and a resume restores exactly.
 
+use rand_core::{RngCore, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
 
 /// xoshiro256++ (Blackman & Vigna, 2019): fast, 256-bit state, passes BigCrush.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Rng {
-    s: [u64; 4],
-}
-
-/// SplitMix64 step: expands one seed into well-mixed words (the seeding its authors recommend).
-fn splitmix64(state: &mut u64) -> u64 {
-    *state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    let mut z = *state;
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
+#[serde(transparent)]
+pub struct Rng(Xoshiro256PlusPlus);
 
 impl Rng {
-    /// A generator seeded from `seed`; distinct seeds give independent-looking streams.
+    /// A generator seeded from `seed` through SplitMix64 (the seeding xoshiro's authors
+    /// recommend); distinct seeds give independent-looking streams.
     pub fn new(seed: u64) -> Self {
-        let mut sm = seed;
-        let s = [
-            splitmix64(&mut sm),
-            splitmix64(&mut sm),
-            splitmix64(&mut sm),
-            splitmix64(&mut sm),
-        ];
-        Self { s }
+        Rng(Xoshiro256PlusPlus::seed_from_u64(seed))
     }
 
     /// A generator for sub-stream `stream` of `seed` (e.g. one per actor thread).
     pub fn for_stream(seed: u64, stream: u64) -> Self {
-        let mut sm = seed ^ stream.wrapping_mul(0xd1b5_4a32_d192_ed03);
-        Self::new(splitmix64(&mut sm))
+        let mixed = seed ^ stream.wrapping_mul(0xd1b5_4a32_d192_ed03);
+        // One SplitMix64 step over the mixed seed, then the usual seeding.
+        let mut z = mixed.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        Self::new(z ^ (z >> 31))
     }
 
     /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
-        let s = &mut self.s;
-        let result = s[0].wrapping_add(s[3]).rotate_left(23).wrapping_add(s[0]);
-        let t = s[1] << 17;
-        s[2] ^= s[0];
-        s[3] ^= s[1];
-        s[1] ^= s[2];
-        s[0] ^= s[3];
-        s[2] ^= t;
-        s[3] = s[3].rotate_left(45);
-        result
+        self.0.next_u64()
     }
 
     /// Uniform in [0, 1) with 53 random bits.
@@ -101,11 +83,33 @@ mod tests {
 
     #[test]
     fn xoshiro_matches_reference_algorithm_output() {
-        // Reference values computed by hand-running the published C code with state {1, 2, 3, 4}.
-        let mut r = Rng { s: [1, 2, 3, 4] };
+        // Reference values of the published C code with state {1, 2, 3, 4}; the state is read
+        // as checkpoints store it, so checkpoints written before rand_xoshiro still resume.
+        let mut r: Rng = serde_json::from_str(r#"{"s":[1,2,3,4]}"#).unwrap();
         assert_eq!(r.next_u64(), 41_943_041);
         assert_eq!(r.next_u64(), 58_720_359);
         assert_eq!(r.next_u64(), 3_588_806_011_781_223);
+    }
+
+    #[test]
+    fn seeding_gives_the_streams_of_the_hand_written_generator() {
+        // The first draws of the generator this crate had before rand_xoshiro (SplitMix64
+        // seeding, xoshiro256++), computed independently: runs resumed across the change and
+        // seeds in the docs keep their meaning.
+        let mut r = Rng::new(7);
+        assert_eq!(
+            [r.next_u64(), r.next_u64(), r.next_u64()],
+            [
+                1_021_219_803_524_665_661,
+                3_174_977_118_032_272_916,
+                13_236_943_193_235_544_178
+            ]
+        );
+        let mut s = Rng::for_stream(1, 2);
+        assert_eq!(
+            [s.next_u64(), s.next_u64()],
+            [18_319_689_590_593_648_035, 9_222_206_139_963_618_077]
+        );
     }
 
     #[test]
