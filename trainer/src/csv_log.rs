@@ -1,13 +1,15 @@
 //! CSV logs (`train.csv`, `eval.csv`): a fixed header, one flushed row per event, and on resume
-//! the rows after the checkpoint dropped (they are re-done).
+//! the rows after the checkpoint dropped (they are re-done). Written and read with the `csv`
+//! crate; rows are serde structs whose floats keep a fixed number of decimals.
 
 use std::fs::{File, OpenOptions};
-use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
+
+use serde::{Serialize, Serializer};
 
 use crate::fsio::{write_bytes_atomically, WriteError};
 
-/// Columns of both logs.
+/// Columns of both logs, in [`Row`]'s field order.
 pub const COLUMNS: &[&str] = &[
     "frame",
     "step",
@@ -28,8 +30,8 @@ pub const COLUMNS: &[&str] = &[
 /// The columns of logs written before the `actor` column existed (migrated on resume).
 const COLUMNS_BEFORE_ACTOR: usize = 13;
 
-/// One row; `None` is written as an empty cell.
-#[derive(Debug, Clone, Default, PartialEq)]
+/// One row; `None` (and a non-finite loss) is written as an empty cell.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Row {
     /// Frames so far (agent steps × action repeat).
     pub frame: u64,
@@ -38,56 +40,59 @@ pub struct Row {
     /// Episodes finished so far.
     pub episode: u64,
     /// Episode return (mean over evaluation episodes for eval.csv).
+    #[serde(serialize_with = "decimals_4")]
     pub episode_return: f64,
     /// Agent steps of the episode (mean for eval.csv).
+    #[serde(serialize_with = "decimals_1")]
     pub episode_length: f64,
     /// Standard deviation of returns (eval.csv).
+    #[serde(serialize_with = "optional_6")]
     pub return_std: Option<f64>,
     /// Frames per second over the episode (training) or since the previous evaluation.
+    #[serde(serialize_with = "decimals_2")]
     pub fps: f64,
     /// Mean critic loss over the episode's updates.
+    #[serde(serialize_with = "optional_6")]
     pub critic_loss: Option<f64>,
     /// Mean actor loss.
+    #[serde(serialize_with = "optional_6")]
     pub actor_loss: Option<f64>,
     /// Mean Q(x_t, a_t).
+    #[serde(serialize_with = "optional_6")]
     pub mean_q: Option<f64>,
     /// Exploration σ at the row's step.
+    #[serde(serialize_with = "decimals_4")]
     pub stddev: f64,
     /// Learner updates so far.
     pub updates: u64,
     /// Training wall time so far, seconds.
+    #[serde(serialize_with = "decimals_1")]
     pub wall_s: f64,
     /// Who collected the episode: `local-K` (an actor of the learner's machine), `remote-K`
     /// (an actor through the broker); `learner` for evaluations.
     pub actor: String,
 }
 
-fn cell(v: Option<f64>) -> String {
-    match v {
-        Some(x) if x.is_finite() => format!("{x:.6}"),
-        _ => String::new(),
-    }
+fn decimals<S: Serializer>(x: f64, places: usize, s: S) -> Result<S::Ok, S::Error> {
+    s.collect_str(&format_args!("{x:.places$}"))
 }
 
-impl Row {
-    fn to_line(&self) -> String {
-        format!(
-            "{},{},{},{:.4},{:.1},{},{:.2},{},{},{},{:.4},{},{:.1},{}\n",
-            self.frame,
-            self.step,
-            self.episode,
-            self.episode_return,
-            self.episode_length,
-            cell(self.return_std),
-            self.fps,
-            cell(self.critic_loss),
-            cell(self.actor_loss),
-            cell(self.mean_q),
-            self.stddev,
-            self.updates,
-            self.wall_s,
-            self.actor
-        )
+fn decimals_1<S: Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
+    decimals(*x, 1, s)
+}
+
+fn decimals_2<S: Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
+    decimals(*x, 2, s)
+}
+
+fn decimals_4<S: Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
+    decimals(*x, 4, s)
+}
+
+fn optional_6<S: Serializer>(x: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+    match x {
+        Some(v) if v.is_finite() => decimals(*v, 6, s),
+        _ => s.serialize_str(""),
     }
 }
 
@@ -95,7 +100,14 @@ impl Row {
 #[derive(Debug)]
 pub struct CsvLog {
     path: PathBuf,
-    file: File,
+    writer: csv::Writer<File>,
+}
+
+fn csv_error(path: &Path, e: csv::Error) -> WriteError {
+    WriteError {
+        path: path.to_path_buf(),
+        source: std::io::Error::other(e),
+    }
 }
 
 impl CsvLog {
@@ -105,30 +117,33 @@ impl CsvLog {
             path: path.to_path_buf(),
             source,
         };
-        let mut file = OpenOptions::new()
+        let file = OpenOptions::new()
             .create(true)
             .append(true)
             .open(path)
             .map_err(err)?;
-        if file.metadata().map_err(err)?.len() == 0 {
-            file.write_all(format!("{}\n", COLUMNS.join(",")).as_bytes())
-                .map_err(err)?;
+        let empty = file.metadata().map_err(err)?.len() == 0;
+        let mut writer = csv::WriterBuilder::new()
+            .has_headers(false)
+            .from_writer(file);
+        if empty {
+            writer
+                .write_record(COLUMNS)
+                .and_then(|()| writer.flush().map_err(csv::Error::from))
+                .map_err(|e| csv_error(path, e))?;
         }
         Ok(Self {
             path: path.to_path_buf(),
-            file,
+            writer,
         })
     }
 
-    /// Appends a row.
+    /// Appends a row (flushed, so a kill loses at most the row being written).
     pub fn write(&mut self, row: &Row) -> Result<(), WriteError> {
-        self.file
-            .write_all(row.to_line().as_bytes())
-            .and_then(|()| self.file.flush())
-            .map_err(|source| WriteError {
-                path: self.path.clone(),
-                source,
-            })
+        self.writer
+            .serialize(row)
+            .and_then(|()| self.writer.flush().map_err(csv::Error::from))
+            .map_err(|e| csv_error(&self.path, e))
     }
 
     /// Rewrites `path` (atomically) keeping the header and the rows with `frame <= last_frame`
@@ -138,32 +153,34 @@ impl CsvLog {
         let Ok(file) = File::open(path) else {
             return Ok(()); // nothing logged yet
         };
-        let mut kept = String::new();
+        let mut reader = csv::ReaderBuilder::new()
+            .has_headers(false)
+            .flexible(true)
+            .from_reader(file);
+        let mut out = csv::Writer::from_writer(Vec::new());
+        out.write_record(COLUMNS).map_err(|e| csv_error(path, e))?;
         let mut columns = COLUMNS.len();
-        for (i, line) in BufReader::new(file).lines().enumerate() {
-            let line = line.map_err(|source| WriteError {
-                path: path.to_path_buf(),
-                source,
-            })?;
+        for (i, record) in reader.records().enumerate() {
+            let mut record = record.map_err(|e| csv_error(path, e))?;
             if i == 0 {
-                columns = line.split(',').count();
-                kept.push_str(&COLUMNS.join(","));
-                kept.push('\n');
+                columns = record.len();
                 continue;
             }
-            let frame = line.split(',').next().and_then(|f| f.parse::<u64>().ok());
+            let frame = record.get(0).and_then(|f| f.parse::<u64>().ok());
             // Complete rows up to the checkpoint; a torn last line is dropped.
-            let complete = line.split(',').count() == columns;
+            let complete = record.len() == columns;
             let keep = matches!((frame, last_frame), (Some(f), Some(last)) if f <= last);
             if complete && keep {
-                kept.push_str(&line);
                 if columns == COLUMNS_BEFORE_ACTOR {
-                    kept.push(',');
+                    record.push_field("");
                 }
-                kept.push('\n');
+                out.write_record(&record).map_err(|e| csv_error(path, e))?;
             }
         }
-        write_bytes_atomically(path, kept.as_bytes())
+        let bytes = out
+            .into_inner()
+            .map_err(|e| csv_error(path, e.into_error().into()))?;
+        write_bytes_atomically(path, &bytes)
     }
 
     /// Reads `(frame, episode_return)` of every row (for the curve).
@@ -171,16 +188,12 @@ impl CsvLog {
         let Ok(file) = File::open(path) else {
             return Vec::new();
         };
-        BufReader::new(file)
-            .lines()
-            .skip(1)
+        csv::ReaderBuilder::new()
+            .flexible(true)
+            .from_reader(file)
+            .records()
             .map_while(Result::ok)
-            .filter_map(|line| {
-                let mut cells = line.split(',');
-                let frame = cells.next()?.parse().ok()?;
-                let ret = cells.nth(2)?.parse().ok()?;
-                Some((frame, ret))
-            })
+            .filter_map(|r| Some((r.get(0)?.parse().ok()?, r.get(3)?.parse().ok()?)))
             .collect()
     }
 }
@@ -188,6 +201,7 @@ impl CsvLog {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::io::Write;
 
     #[test]
     fn rows_append_and_truncate_after_a_frame() {
