@@ -25,6 +25,10 @@ const ALIVE_MS: u64 = 15_000;
 /// How often the learner renews it (and republishes the run, which restores a broker that
 /// restarted empty).
 const HEARTBEAT: Duration = Duration::from_secs(1);
+/// `KEYS[1]` meta, `KEYS[2]` sent_steps, `ARGV[1]` steps received: adds them to sent_steps
+/// when the meta is missing (a new run, or a broker that lost the run's keys).
+const RESTORE_SENT_STEPS: &str =
+    "if redis.call('EXISTS', KEYS[1]) == 0 then redis.call('INCRBY', KEYS[2], ARGV[1]) end return 0";
 /// How often the stream is polled.
 const POLL: Duration = Duration::from_millis(20);
 /// Episodes read per poll (a pixel episode is a few MB).
@@ -205,6 +209,19 @@ impl LearnerBroker {
             self.link.call("publishing the run", |c| {
                 let mut p = redis::pipe();
                 p.atomic()
+                    // Before the meta is written: a restarted broker has no meta and has lost
+                    // `sent_steps`, which an actor that finished an episode meanwhile has
+                    // already recreated with that episode's steps alone. The steps received
+                    // before the restart are added to whatever it holds (a SET NX missed them,
+                    // so actors ran ahead of the ratio: found by the broker fault test under
+                    // load). A new run has no meta either and adds its 0 steps.
+                    .cmd("EVAL")
+                    .arg(RESTORE_SENT_STEPS)
+                    .arg(2)
+                    .arg(keys.meta())
+                    .arg(keys.sent_steps())
+                    .arg(received)
+                    .ignore()
                     .hset_multiple(keys.meta(), &fields)
                     .ignore()
                     .cmd("SET")
@@ -223,11 +240,6 @@ impl LearnerBroker {
                     .arg("NX")
                     .ignore()
                     .get(keys.next_actor())
-                    .cmd("SET")
-                    .arg(keys.sent_steps())
-                    .arg(received)
-                    .arg("NX")
-                    .ignore()
                     .exists(keys.weights());
                 p.query(c)
             })?;
