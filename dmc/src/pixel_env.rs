@@ -125,7 +125,7 @@ impl PixelEnv {
         let stack = options.frame_stack.max(1);
         if stack > MAX_FRAME_STACK || options.action_repeat > MAX_ACTION_REPEAT {
             return Err(Error::PixelOptions(format!(
-                "frame_stack {} and action_repeat {} must be at most {MAX_FRAME_STACK} and                  {MAX_ACTION_REPEAT} (DrQ-v2 uses 3 and 2)",
+                "frame_stack {} and action_repeat {} must be at most {MAX_FRAME_STACK} and {MAX_ACTION_REPEAT} (DrQ-v2 uses 3 and 2)",
                 options.frame_stack, options.action_repeat
             )));
         }
