@@ -159,10 +159,10 @@ fn set_fifo(priority: i32) -> Result<(), RealtimeError> {
 }
 
 fn pin_to_cpu(cpu: usize) -> Result<(), RealtimeError> {
-    let allowed = allowed_cpus();
+    // The allowed set is read only to name it in the error.
     let fail = |source| RealtimeError::Affinity {
         cpu,
-        allowed: describe_cpus(&allowed),
+        allowed: describe_cpus(&allowed_cpus()),
         source,
     };
     // CPU_SET indexes a fixed-size bit array: a CPU past it cannot be named at all.
