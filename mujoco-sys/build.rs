@@ -1,14 +1,15 @@
 //! Generates the MuJoCo 2.2 bindings with bindgen, compiles the error guard
-//! shim and links `libmujoco` and `libOSMesa`.
+//! shim and links `libmujoco`.
 //!
-//! Defaults are Debian's paths (`libmujoco-dev`, `libosmesa6-dev`). For another
-//! install set `MUJOCO_INCLUDE_DIR` (the folder holding `mujoco/mujoco.h`),
-//! `MUJOCO_LIB_DIR` and `OSMESA_LIB_DIR`.
+//! No GL library is linked: the `mujoco` crate loads OSMesa or EGL at run time, so one
+//! binary starts on a machine that has only one of them. Defaults are Debian's paths
+//! (`libmujoco-dev`). For another install set `MUJOCO_INCLUDE_DIR` (the folder holding
+//! `mujoco/mujoco.h`) and `MUJOCO_LIB_DIR`.
 
 use std::env;
 use std::path::{Path, PathBuf};
 
-const PACKAGES: &str = "libmujoco-dev libosmesa6-dev libclang-dev";
+const PACKAGES: &str = "libmujoco-dev libclang-dev";
 const DEBIAN_INCLUDE: &str = "/usr/include";
 const DEBIAN_LIB: &str = "/usr/lib/x86_64-linux-gnu";
 
@@ -37,7 +38,6 @@ fn main() {
     let include_dir =
         PathBuf::from(env_override("MUJOCO_INCLUDE_DIR").unwrap_or(DEBIAN_INCLUDE.into()));
     let lib_dir = PathBuf::from(env_override("MUJOCO_LIB_DIR").unwrap_or(DEBIAN_LIB.into()));
-    let osmesa_dir = PathBuf::from(env_override("OSMESA_LIB_DIR").unwrap_or(DEBIAN_LIB.into()));
 
     require_file(
         &include_dir.join("mujoco/mujoco.h"),
@@ -45,19 +45,9 @@ fn main() {
         "MUJOCO_INCLUDE_DIR",
     );
     require_file(
-        &include_dir.join("GL/osmesa.h"),
-        "OSMesa header GL/osmesa.h",
-        "MUJOCO_INCLUDE_DIR",
-    );
-    require_file(
         &lib_dir.join("libmujoco.so"),
         "MuJoCo library libmujoco.so",
         "MUJOCO_LIB_DIR",
-    );
-    require_file(
-        &osmesa_dir.join("libOSMesa.so"),
-        "OSMesa library libOSMesa.so",
-        "OSMESA_LIB_DIR",
     );
 
     println!("cargo:rerun-if-changed=wrapper.h");
@@ -72,9 +62,7 @@ fn main() {
         .compile("d3rq_guard");
 
     println!("cargo:rustc-link-search=native={}", lib_dir.display());
-    println!("cargo:rustc-link-search=native={}", osmesa_dir.display());
     println!("cargo:rustc-link-lib=dylib=mujoco");
-    println!("cargo:rustc-link-lib=dylib=OSMesa");
     // Exposed to dependents as DEP_MUJOCO_INCLUDE (e.g. for C tests).
     println!("cargo:include={}", include_dir.display());
 
@@ -82,9 +70,9 @@ fn main() {
         .header("wrapper.h")
         .clang_arg(format!("-I{}", include_dir.display()))
         .clang_arg("-I.")
-        .allowlist_function("mj_.*|mju_.*|mjv_.*|mjr_.*|OSMesa.*|mjguard_.*")
-        .allowlist_type("mj.*|OSMesa.*|mjguard_.*")
-        .allowlist_var("mj.*|mju_.*|mjcb_.*|OSMESA_.*|GL_RGBA|GL_UNSIGNED_BYTE")
+        .allowlist_function("mj_.*|mju_.*|mjv_.*|mjr_.*|mjguard_.*")
+        .allowlist_type("mj.*|mjguard_.*")
+        .allowlist_var("mj.*|mju_.*|mjcb_.*")
         .rustified_enum("mjt.*")
         .derive_default(true)
         .layout_tests(false)

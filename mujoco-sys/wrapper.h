@@ -1,4 +1,4 @@
-// Everything bindgen sees: the MuJoCo 2.2 C API, OSMesa, and our error guard.
+// Everything bindgen sees: the MuJoCo 2.2 C API and our error guard. GL (OSMesa or EGL)
+// is loaded at run time by the mujoco crate, not bound here.
 #include <mujoco/mujoco.h>
-#include <GL/osmesa.h>
 #include "shim/guard.h"

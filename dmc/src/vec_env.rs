@@ -97,7 +97,8 @@ impl VecPixelEnv {
     /// program that calls [`crate::worker::serve`] with its stdin and stdout, such as
     /// `dmc worker` (`Command::new("dmc").arg("worker")`). Its stdin, stdout and stderr
     /// are replaced by pipes; its environment gets `LP_NUM_THREADS=1` when `n` reaches
-    /// the number of cores, unless that variable is set here or on `command` already.
+    /// the number of cores, unless that variable is set here or on `command` already, and
+    /// `D3RQ_GL` naming this process's GL backend if one is loaded (unless set on `command`).
     /// All workers start at once; this returns when every one has built its env.
     ///
     /// A worker that cannot start, exits, crashes, writes anything but the protocol or

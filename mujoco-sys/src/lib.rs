@@ -1,4 +1,4 @@
-//! Raw FFI bindings to the MuJoCo 2.2 C library (Debian's `libmujoco-dev`), OSMesa, and
+//! Raw FFI bindings to the MuJoCo 2.2 C library (Debian's `libmujoco-dev`) and
 //! the small C guard that turns MuJoCo's fatal errors into return codes.
 //!
 //! Everything here is `unsafe` and mirrors the C headers one to one; use the `mujoco`

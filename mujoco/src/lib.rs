@@ -3,7 +3,8 @@
 //! - [`Model`]: a compiled model from MJCF (file or string); errors carry MuJoCo's message.
 //! - [`Data`]: simulation state, `reset` / `forward` / `step` / `step1` / `step2`, typed
 //!   slices (`qpos`, `xmat`, `sensordata`, ...), warnings.
-//! - [`Renderer`]: OSMesa offscreen rendering into a caller's RGB buffer.
+//! - [`Renderer`]: offscreen rendering into a caller's RGB buffer, on OSMesa or EGL (headless,
+//!   on a GPU or Mesa's surfaceless platform), loaded at run time ([`gl`]).
 //!
 //! MuJoCo's fatal errors become [`Error::Mujoco`] instead of exiting the process, and
 //! its warnings are collected (see [`take_warning_messages`]).
@@ -12,6 +13,7 @@
 mod arrays;
 mod data;
 mod error;
+pub mod gl;
 mod guard;
 mod model;
 mod model_edit;
@@ -20,6 +22,7 @@ mod render;
 
 pub use data::{Data, WarningCounts, WarningKind};
 pub use error::{Error, Result};
+pub use gl::{GlBackend, GlChoice};
 pub use guard::take_warning_messages;
 pub use model::{DisableFlag, Model};
 pub use mujoco_sys as sys;

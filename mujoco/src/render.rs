@@ -1,4 +1,5 @@
-//! [`Renderer`]: offscreen rendering with OSMesa (Mesa's software GL) into RGB bytes.
+//! [`Renderer`]: offscreen rendering into RGB bytes, on the process's GL backend
+//! ([`crate::gl`]: OSMesa, or EGL on a GPU or Mesa's surfaceless platform).
 //!
 //! The renderer owns its GL context, which is made current on the calling thread
 //! before each use; keep one renderer per rendering thread. The default options
@@ -7,33 +8,26 @@
 //! 4× multisampling. Those settings dominate the cost of a frame, so they are
 //! options ([`RenderOptions::fast`] for a cheaper look).
 
-use std::ffi::c_void;
-
 use mujoco_sys as sys;
 
 use crate::data::Data;
 use crate::error::{Error, Result};
+use crate::gl::{self, GlBackend};
 use crate::guard;
 use crate::model::Model;
 use crate::names::ObjKind;
 
-/// OpenGL's `GL_FLOAT`, the pixel type of the context's default framebuffer (as in
-/// dm_control's OSMesa backend). We render into MuJoCo's offscreen FBO, not into it.
-const GL_FLOAT: u32 = 0x1406;
-/// Depth and stencil bits of the context (dm_control's values).
-const DEPTH_BITS: i32 = 24;
-const STENCIL_BITS: i32 = 8;
-
-/// The largest frame or offscreen-buffer side OSMesa renders (Mesa's `SWRAST_MAX_WIDTH` and
-/// `SWRAST_MAX_HEIGHT`). Larger sizes are refused before anything is allocated: a 100 000-pixel
-/// side would otherwise ask for 160 GB for the context's framebuffer and abort the process.
+/// The largest frame or offscreen-buffer side rendered (Mesa's `SWRAST_MAX_WIDTH` and
+/// `SWRAST_MAX_HEIGHT`, and GPUs' usual texture limit). Larger sizes are refused before
+/// anything is allocated: a 100 000-pixel side would otherwise ask for 160 GB for OSMesa's
+/// framebuffer and abort the process.
 pub const MAX_RENDER_SIDE: u32 = 16384;
 
-/// Refuses a `what` of `w`×`h` pixels that OSMesa cannot render.
+/// Refuses a `what` of `w`×`h` pixels beyond [`MAX_RENDER_SIDE`].
 fn check_side(what: &str, w: u32, h: u32) -> Result<()> {
     if w > MAX_RENDER_SIDE || h > MAX_RENDER_SIDE {
         return Err(Error::Render(format!(
-            "{what} {w}x{h} is larger than OSMesa renders ({MAX_RENDER_SIDE} pixels a side); \
+            "{what} {w}x{h} is larger than rendered here ({MAX_RENDER_SIDE} pixels a side, Mesa's limit); \
              ask for a smaller size"
         )));
     }
@@ -150,12 +144,9 @@ impl ModelShape {
     }
 }
 
-/// An OSMesa offscreen renderer for one model.
+/// An offscreen renderer for one model.
 pub struct Renderer {
-    gl: sys::OSMesaContext,
-    /// The context's default framebuffer (required by OSMesa; frames go to MuJoCo's FBO).
-    window: Vec<f32>,
-    window_size: (i32, i32),
+    gl: gl::Context,
     context: Box<sys::mjrContext>,
     scene: Box<sys::mjvScene>,
     option: Box<sys::mjvOption>,
@@ -209,32 +200,10 @@ impl Renderer {
             window_size.0 as u32,
             window_size.1 as u32,
         )?;
-        let window = try_filled(
-            window_size.0 as usize * window_size.1 as usize * 4,
-            0.0f32,
-            "the GL framebuffer",
-        )?;
         let bottom_up = try_filled(options.frame_len(), 0u8, "the frame buffer")?;
-
-        // SAFETY: creating a context has no preconditions; NULL means failure.
-        let gl = unsafe {
-            sys::OSMesaCreateContextExt(
-                sys::OSMESA_RGBA,
-                DEPTH_BITS,
-                STENCIL_BITS,
-                0,
-                std::ptr::null_mut(),
-            )
-        };
-        if gl.is_null() {
-            return Err(Error::Render(
-                "OSMesaCreateContextExt failed: is libosmesa6 installed (apt-get install libosmesa6-dev)?".into(),
-            ));
-        }
+        let gl = gl::Context::new(window_size)?;
         let mut r = Renderer {
             gl,
-            window,
-            window_size,
             // SAFETY: these are plain C structs for which zero bytes are valid; the
             // mjv/mjr default functions below initialise them.
             context: unsafe { Box::<sys::mjrContext>::new_zeroed().assume_init() },
@@ -244,7 +213,7 @@ impl Renderer {
             shape: ModelShape::of(model.raw()),
             options,
         };
-        r.make_current()?;
+        r.gl.make_current()?;
         // SAFETY: the context is current; the structs are valid; vis_model is a bitwise
         // copy of a live model whose arrays mjr_makeContext only reads, and it is dropped
         // without freeing them.
@@ -296,24 +265,16 @@ impl Renderer {
         (self.context.offWidth as u32, self.context.offHeight as u32)
     }
 
-    fn make_current(&mut self) -> Result<()> {
-        // SAFETY: gl is a live context and window holds width*height*4 floats.
-        let ok = unsafe {
-            if sys::OSMesaGetCurrentContext() == self.gl {
-                return Ok(());
-            }
-            sys::OSMesaMakeCurrent(
-                self.gl,
-                self.window.as_mut_ptr() as *mut c_void,
-                GL_FLOAT,
-                self.window_size.0,
-                self.window_size.1,
-            )
-        };
-        if ok == 0 {
-            return Err(Error::Render("OSMesaMakeCurrent failed".into()));
-        }
-        Ok(())
+    /// The process's GL backend, which this renderer's context belongs to.
+    pub fn backend(&self) -> GlBackend {
+        // A renderer exists, so a backend is loaded.
+        gl::loaded_backend().unwrap_or(GlBackend::OsMesa)
+    }
+
+    /// The GL implementation drawing the frames (`GL_RENDERER`, e.g. "llvmpipe (LLVM 15.0.6,
+    /// 256 bits)" or a GPU's name).
+    pub fn gl_renderer(&mut self) -> Result<String> {
+        self.gl.renderer_name()
     }
 
     /// Renders `data` from `camera` into `out` (RGB, top row first, `width*height*3`
@@ -353,7 +314,7 @@ impl Renderer {
                 unsafe { sys::mjv_defaultFreeCamera(data.model().raw(), &mut cam) };
             }
         }
-        self.make_current()?;
+        self.gl.make_current()?;
         let rect = self.rect();
         let model = data.model().as_ptr();
         // SAFETY: the context is current; model, data, option, camera and scene are valid
@@ -387,7 +348,7 @@ impl Renderer {
                 expected: len,
             });
         }
-        self.make_current()?;
+        self.gl.make_current()?;
         let rect = self.rect();
         // SAFETY: bottom_up holds width*height*3 bytes, as mjr_readPixels writes for rect.
         unsafe {
@@ -419,16 +380,16 @@ impl Renderer {
 impl Drop for Renderer {
     fn drop(&mut self) {
         // GL objects must be freed with their context current.
-        let current = self.make_current().is_ok();
+        let current = self.gl.make_current().is_ok();
         // SAFETY: scene and context were initialised by mjv_defaultScene/mjr_defaultContext
-        // (free is safe on default-initialised ones); gl is destroyed last, once.
+        // (free is safe on default-initialised ones); the GL context is destroyed after
+        // this, when the field drops.
         unsafe {
             if current {
                 sys::mjr_freeContext(self.context.as_mut());
             }
             sys::mjv_freeScene(self.scene.as_mut());
-            sys::OSMesaMakeCurrent(std::ptr::null_mut(), std::ptr::null_mut(), 0, 0, 0);
-            sys::OSMesaDestroyContext(self.gl);
         }
+        self.gl.release();
     }
 }

@@ -14,6 +14,10 @@ use trainer::config::Config;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// GL backend for rendering: auto (a GPU's EGL device, else OSMesa), egl or osmesa.
+    /// Sets D3RQ_GL, which actor and env worker processes inherit.
+    #[arg(long, global = true, value_name = "auto|egl|osmesa")]
+    gl: Option<mujoco::GlChoice>,
 }
 
 #[derive(Subcommand)]
@@ -78,6 +82,10 @@ fn main() -> Result<()> {
         );
     }
     let cli = Cli::parse();
+    if let Some(gl) = cli.gl {
+        // Before any thread exists; read when the first renderer is made, here or in a worker.
+        std::env::set_var(mujoco::gl::GL_ENV, gl.name());
+    }
     match cli.command {
         Command::Train(args) => cli::train_cmd::run(args)?,
         Command::Actor(args) => cli::actor_cmd::run(args)?,

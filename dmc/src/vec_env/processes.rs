@@ -88,6 +88,7 @@ impl Processes {
             reason: format!("cannot describe the env to its workers: {e}"),
         })?;
         set_rasterizer_threads(&mut command, n);
+        pass_gl_backend(&mut command);
         command
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
@@ -407,6 +408,16 @@ fn set_rasterizer_threads(command: &mut Command, n: usize) {
     let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
     if !chosen && n >= cores {
         command.env(VAR, "1");
+    }
+}
+
+/// Workers render with this process's GL backend when it has one loaded (chosen in code with
+/// `mujoco::gl::init`); otherwise they inherit `D3RQ_GL` like any variable.
+fn pass_gl_backend(command: &mut Command) {
+    let var = mujoco::gl::GL_ENV;
+    let chosen = command.get_envs().any(|(k, _)| k == var);
+    if let (false, Some(backend)) = (chosen, mujoco::gl::loaded_backend()) {
+        command.env(var, backend.choice().name());
     }
 }
 

@@ -51,6 +51,10 @@ pub struct Args {
     /// Folder of the DMC XMLs (default: the repository's xml/).
     #[arg(long)]
     xml_dir: Option<PathBuf>,
+    /// GL backend for rendering: auto (a GPU's EGL device, else OSMesa), egl or osmesa
+    /// (default: D3RQ_GL, else auto).
+    #[arg(long, value_name = "auto|egl|osmesa")]
+    gl: Option<mujoco::GlChoice>,
     /// Real-time mode for the loop's thread: SCHED_FIFO (priority --rt-priority) and all
     /// memory locked in RAM, applied after loading. Needs CAP_SYS_NICE and CAP_IPC_LOCK (or
     /// root, or rtprio/memlock limits); refused with the fix named otherwise.
@@ -136,6 +140,9 @@ fn check_bounds(policy: &Policy, low: &[f64], high: &[f64], task: &str) -> Resul
 
 /// `runtime run`.
 pub fn run(args: Args) -> Result<()> {
+    if let Some(gl) = args.gl {
+        mujoco::gl::init(gl)?;
+    }
     let mut policy = args.model.load()?;
     let info = policy.info().clone();
     let Some(task) = info.task.clone() else {

@@ -36,6 +36,10 @@ pub struct BenchArgs {
     /// Print one JSON object instead of tables.
     #[arg(long)]
     json: bool,
+    /// Render with OSMesa and with EGL, each in its own process (one GL backend per
+    /// process), and show both in the render table.
+    #[arg(long)]
+    gl_both: bool,
     /// Folder of the DMC XMLs (default: the repository's xml/).
     #[arg(long)]
     xml_dir: Option<PathBuf>,
@@ -144,8 +148,37 @@ fn render(args: &BenchArgs, dir: &std::path::Path) -> Result<Vec<Value>> {
             let full = 1.0 / (draw + read);
             row[format!("{name}_fps")] = json!(full);
             row[format!("{name}_readback_ms")] = json!(1000.0 * read);
+            row["gl"] = json!(r.backend().to_string());
         }
         rows.push(row);
+    }
+    Ok(rows)
+}
+
+/// The render section once per GL backend, each in a child `dmc bench --only render --json`
+/// with `D3RQ_GL` set, rows of both in one list.
+fn render_each_backend(args: &BenchArgs, dir: &std::path::Path) -> Result<Vec<Value>> {
+    let mut rows = Vec::new();
+    for backend in [mujoco::GlChoice::OsMesa, mujoco::GlChoice::Egl] {
+        let mut child = std::process::Command::new(std::env::current_exe()?);
+        child
+            .args(["bench", "--only", "render", "--json"])
+            .args(["--seconds", &args.seconds.to_string()])
+            .args(["--chunks", &args.chunks.to_string()])
+            .arg("--xml-dir")
+            .arg(dir)
+            .env(mujoco::gl::GL_ENV, backend.name());
+        if let Some(tasks) = &args.tasks {
+            child.args(["--tasks", tasks]);
+        }
+        let out = child.output()?;
+        anyhow::ensure!(
+            out.status.success(),
+            "the render benchmark on {backend} failed: {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+        let value: Value = serde_json::from_slice(&out.stdout)?;
+        rows.extend(value["render"].as_array().cloned().unwrap_or_default());
     }
     Ok(rows)
 }
@@ -250,7 +283,11 @@ pub fn bench(args: BenchArgs) -> Result<()> {
         out["physics"] = json!(physics(&args, &dir)?);
     }
     if sections.contains(&"render") {
-        out["render"] = json!(render(&args, &dir)?);
+        out["render"] = json!(if args.gl_both {
+            render_each_backend(&args, &dir)?
+        } else {
+            render(&args, &dir)?
+        });
     }
     if sections.contains(&"state") {
         out["state"] = json!(state(&args, &dir)?);
@@ -277,8 +314,8 @@ pub fn bench(args: BenchArgs) -> Result<()> {
     }
     if let Some(rows) = out["render"].as_array() {
         println!(
-            "\nrender 84x84 frames/s (read-back ms)\n{:20} {:>16} {:>16} {:>16}",
-            "task", "default", "no shadows", "fast"
+            "\nrender 84x84 frames/s (read-back ms)\n{:20} {:24} {:>16} {:>16} {:>16}",
+            "task", "GL", "default", "no shadows", "fast"
         );
         for r in rows {
             let cell = |k: &str| {
@@ -289,8 +326,9 @@ pub fn bench(args: BenchArgs) -> Result<()> {
                 )
             };
             println!(
-                "{:20} {:>16} {:>16} {:>16}",
+                "{:20} {:24} {:>16} {:>16} {:>16}",
                 r["task"].as_str().unwrap_or(""),
+                r["gl"].as_str().unwrap_or(""),
                 cell("default"),
                 cell("no_shadows"),
                 cell("fast")

@@ -18,6 +18,10 @@ use clap::{Parser, Subcommand};
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// GL backend for rendering: auto (a GPU's EGL device, else OSMesa), egl or osmesa.
+    /// Sets D3RQ_GL, which worker processes inherit.
+    #[arg(long, global = true, value_name = "auto|egl|osmesa")]
+    gl: Option<mujoco::GlChoice>,
 }
 
 #[derive(Subcommand)]
@@ -68,6 +72,10 @@ fn list() -> Result<()> {
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
+    if let Some(gl) = cli.gl {
+        // Before any thread exists; read when the first renderer is made, here or in a worker.
+        std::env::set_var(mujoco::gl::GL_ENV, gl.name());
+    }
     match cli.command {
         Command::List => list(),
         Command::Rollout(args) => rollout::rollout(args),
