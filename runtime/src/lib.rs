@@ -1,13 +1,13 @@
 //! d3rq's policy runtime: loads an ONNX policy (exported by d3rq's trainer or anyone else),
 //! runs it one observation at a time without allocating, and provides the pieces of a
-//! fixed-rate control loop (deadline scheduler, latency statistics) and a C ABI.
+//! fixed-rate control loop (deadline scheduler, latency statistics). Its C library is the
+//! `runtime-c` crate (`libd3rq_runtime.so`).
 //!
 //! * [`contract`]: the ONNX contract between exporter and runtime (names, metadata keys).
 //! * [`Policy`]: load, validate, act.
 //! * [`schedule`]: fixed-rate scheduling by absolute deadline.
 //! * [`stats`]: per-stage latency percentiles, as a table or JSON.
 //! * [`realtime`]: SCHED_FIFO priority, locked memory and CPU pinning for the loop's thread.
-//! * [`ffi`]: the C ABI (`include/d3rq_runtime.h`).
 //! * [`onnx_proto`]: building ONNX graphs (what the trainer exports with).
 //!
 //! No libtorch: the only inference dependency is tract-onnx (parsing, and the fallback
@@ -17,7 +17,6 @@
 pub mod contract;
 pub(crate) mod engine;
 mod error;
-pub mod ffi;
 pub mod model_file;
 pub mod onnx_proto;
 mod policy;

@@ -1,6 +1,7 @@
-//! The C ABI: the committed header is what cbindgen generates from src/ffi.rs, and a C
+//! The C ABI: the committed header is what cbindgen generates from src/lib.rs, and a C
 //! program compiled against it and linked with the cdylib reproduces onnxruntime's actions.
 
+#[path = "../../runtime/tests/common/mod.rs"]
 mod common;
 
 use std::path::{Path, PathBuf};
@@ -17,7 +18,7 @@ fn generated_header() -> String {
     let mut out = Vec::new();
     cbindgen::Builder::new()
         .with_config(config)
-        .with_src(dir.join("src/ffi.rs"))
+        .with_src(dir.join("src/lib.rs"))
         .generate()
         .expect("cbindgen generates the header")
         .write(&mut out);
@@ -35,23 +36,23 @@ fn c_header_is_current() {
     let committed = std::fs::read_to_string(&path).unwrap_or_default();
     assert!(
         committed == fresh,
-        "{} is out of date with src/ffi.rs: run `D3RQ_BLESS=1 cargo test -p runtime --test c_abi` and commit it",
+        "{} is out of date with src/lib.rs: run `D3RQ_BLESS=1 cargo test -p runtime-c --test c_abi` and commit it",
         path.display()
     );
 }
 
-/// The cdylib cargo built beside this test binary (target/<profile>/deps/libruntime.so).
+/// The cdylib cargo built beside this test binary (target/<profile>/deps/libd3rq_runtime.so).
 fn cdylib() -> PathBuf {
     let exe = std::env::current_exe().unwrap();
     let deps = exe.parent().unwrap();
     for dir in [deps, deps.parent().unwrap()] {
-        let lib = dir.join("libruntime.so");
+        let lib = dir.join("libd3rq_runtime.so");
         if lib.is_file() {
             return lib;
         }
     }
     panic!(
-        "libruntime.so not found beside {} (the crate builds a cdylib)",
+        "libd3rq_runtime.so not found beside {} (the crate builds a cdylib)",
         exe.display()
     );
 }

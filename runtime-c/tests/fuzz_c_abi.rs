@@ -5,14 +5,15 @@
 //! act must leave the caller's action buffer untouched. Buffers always have the length the
 //! call is told (lying about a length is outside any C contract).
 
+#[path = "../../runtime/tests/common/mod.rs"]
 mod common;
 
 use std::ffi::{c_char, CStr, CString};
 use std::path::PathBuf;
 
 use common::onnx::{scratch, state_metadata, state_policy, write};
+use d3rq_runtime::*;
 use fuzzkit::{Campaign, CappedAlloc, Outcome};
-use runtime::ffi::*;
 
 #[global_allocator]
 static ALLOC: CappedAlloc = CappedAlloc::new(1 << 30);

@@ -1,12 +1,13 @@
-//! C ABI: load a policy, act, free, read the last error. Declared in
-//! `runtime/include/d3rq_runtime.h` (generated from this file by cbindgen; the
-//! `c_header_is_current` test fails when they drift apart).
+//! The C library of d3rq's policy runtime (`libd3rq_runtime.so`): load a policy, act,
+//! free, read the last error. Declared in `runtime-c/include/d3rq_runtime.h` (generated from
+//! this file by cbindgen; the `c_header_is_current` test fails when they drift apart). Rust
+//! programs use the `runtime` crate directly.
 //!
 //! Every function catches panics (none should happen) so no Rust unwinding crosses into C.
 //! Functions that fail return NULL or a negative code and leave a message for
 //! [`d3rq_last_error`] on the calling thread.
 
-use crate::{LoadOptions, Policy};
+use runtime::{LoadOptions, Policy};
 use std::cell::RefCell;
 use std::ffi::{c_char, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -112,7 +113,7 @@ pub unsafe extern "C" fn d3rq_policy_action_dim(policy: *const D3rqPolicy) -> us
 pub unsafe extern "C" fn d3rq_policy_input_is_u8(policy: *const D3rqPolicy) -> i32 {
     // SAFETY: NULL or live, per the contract.
     match unsafe { policy.as_ref() } {
-        Some(p) => i32::from(p.policy.info().input_type == crate::ElemType::U8),
+        Some(p) => i32::from(p.policy.info().input_type == runtime::ElemType::U8),
         None => -1,
     }
 }
@@ -121,7 +122,7 @@ pub unsafe extern "C" fn d3rq_policy_input_is_u8(policy: *const D3rqPolicy) -> i
 /// See the callers.
 unsafe fn act_common(
     policy: *mut D3rqPolicy,
-    obs: crate::Obs<'_>,
+    obs: runtime::Obs<'_>,
     action: *mut f32,
     action_len: usize,
 ) -> Result<i32, String> {
@@ -160,7 +161,7 @@ pub unsafe extern "C" fn d3rq_policy_act_u8(
         // SAFETY: `obs` points to `obs_len` readable bytes (contract).
         let obs = unsafe { std::slice::from_raw_parts(obs, obs_len) };
         // SAFETY: forwarded contract.
-        unsafe { act_common(policy, crate::Obs::U8(obs), action, action_len) }
+        unsafe { act_common(policy, runtime::Obs::U8(obs), action, action_len) }
     })
 }
 
@@ -184,7 +185,7 @@ pub unsafe extern "C" fn d3rq_policy_act_f32(
         // SAFETY: `obs` points to `obs_len` readable floats (contract).
         let obs = unsafe { std::slice::from_raw_parts(obs, obs_len) };
         // SAFETY: forwarded contract.
-        unsafe { act_common(policy, crate::Obs::F32(obs), action, action_len) }
+        unsafe { act_common(policy, runtime::Obs::F32(obs), action, action_len) }
     })
 }
 
