@@ -1,4 +1,5 @@
-//! `dmc render` refuses sizes it cannot render with an error, not an allocator abort.
+//! `dmc render` refuses sizes it cannot render with an error, not an allocator abort; the
+//! binary links no GL library and renders with either backend.
 
 use std::process::Command;
 
@@ -37,4 +38,42 @@ fn a_large_frame_within_the_limit_still_renders() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+#[test]
+fn the_binary_links_no_gl_library_and_renders_with_either_backend() {
+    // Both GL backends are opened at run time, so the binary starts on a machine that has
+    // only one of them (a GPU machine's libEGL, a desktop's OSMesa).
+    let ldd = Command::new("ldd")
+        .arg(env!("CARGO_BIN_EXE_dmc"))
+        .output()
+        .expect("ldd runs");
+    let needed = String::from_utf8_lossy(&ldd.stdout);
+    assert!(needed.contains("libmujoco"), "{needed}");
+    for gl in ["libOSMesa", "libEGL", "libGL", "libOpenGL"] {
+        assert!(!needed.contains(gl), "the binary links {gl}:\n{needed}");
+    }
+    for backend in ["osmesa", "egl"] {
+        let out = std::env::temp_dir().join(format!("dmc-gl-{}-{backend}.png", std::process::id()));
+        let run = Command::new(env!("CARGO_BIN_EXE_dmc"))
+            .args([
+                "--gl",
+                backend,
+                "render",
+                "--task",
+                "cartpole_swingup",
+                "--size",
+                "32",
+            ])
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .expect("dmc runs");
+        assert!(
+            run.status.success() && out.is_file(),
+            "--gl {backend}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let _ = std::fs::remove_file(out);
+    }
 }
