@@ -11,6 +11,8 @@ pub mod buffers;
 pub mod compile;
 pub mod kernels;
 pub mod program;
+#[cfg(test)]
+pub(crate) mod test_values;
 
 pub use program::Program;
 

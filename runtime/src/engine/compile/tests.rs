@@ -14,17 +14,7 @@ use tract_onnx::prelude::*;
 
 /// Deterministic values in [-2, 2).
 fn values(n: usize, seed: u64) -> Vec<f32> {
-    let mut s = seed
-        .wrapping_mul(6364136223846793005)
-        .wrapping_add(1442695040888963407);
-    (0..n)
-        .map(|_| {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 40) as f32 / (1u64 << 24) as f32) * 4.0 - 2.0
-        })
-        .collect()
+    crate::engine::test_values::uniform(n, seed, -2.0, 2.0)
 }
 
 /// A constant of `dims` with deterministic values.
