@@ -163,7 +163,14 @@ struct PyTorch {
 
 impl PyTorch {
     fn start(python: &PathBuf, args: &BenchArgs, device: Device) -> Result<Self> {
-        let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("bench/pytorch_update.py");
+        // The checkout the command runs in first (a binary carried to another machine, as
+        // scripts/gpu-check does), then the one it was built from.
+        let relative = PathBuf::from("trainer/bench/pytorch_update.py");
+        let script = if relative.is_file() {
+            relative
+        } else {
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("bench/pytorch_update.py")
+        };
         let dev = if matches!(device, Device::Cuda(_)) {
             "cuda"
         } else {
