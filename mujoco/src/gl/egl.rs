@@ -8,7 +8,7 @@
 
 use std::ffi::{c_char, c_void, CStr};
 
-use super::{function, open_global, open_local, GlBackend};
+use super::{function, open_first, open_global, open_local, GlBackend};
 use crate::error::{Error, Result};
 
 /// Names tried in order (glvnd's soname, the development symlink).
@@ -157,24 +157,13 @@ impl Egl {
 }
 
 fn open_library() -> Result<(String, libloading::Library)> {
-    let names: Vec<String> = match std::env::var(LIBRARY_ENV) {
-        Ok(v) if !v.is_empty() => vec![v],
-        _ => LIBRARY_NAMES.iter().map(|s| s.to_string()).collect(),
-    };
-    let mut errors = Vec::new();
-    for name in &names {
-        match open_local(name) {
-            Ok(l) => return Ok((name.clone(), l)),
-            Err(e) => errors.push(e.to_string()),
-        }
-    }
-    Err(Error::Render(format!(
-        "EGL is not installed: could not open {} ({}). Install it with `sudo apt-get install \
-         libegl1 libegl-mesa0` (or a GPU driver's EGL), point {LIBRARY_ENV} at the library, or \
-         render with OSMesa (D3RQ_GL=osmesa)",
-        names.join(", "),
-        errors.join("; ")
-    )))
+    open_first(LIBRARY_ENV, &LIBRARY_NAMES, open_local).map_err(|(names, errors)| {
+        Error::Render(format!(
+            "EGL is not installed: could not open {names} ({errors}). Install it with `sudo \
+             apt-get install libegl1 libegl-mesa0` (or a GPU driver's EGL), point {LIBRARY_ENV} \
+             at the library, or render with OSMesa (D3RQ_GL=osmesa)"
+        ))
+    })
 }
 
 /// A NUL-terminated C string as text ("" for NULL).

@@ -290,6 +290,28 @@ fn open_local(name: &str) -> std::result::Result<libloading::Library, libloading
     unsafe { Library::open(Some(name), RTLD_NOW | RTLD_LOCAL) }.map(Into::into)
 }
 
+/// Opens the first library that loads: the one the variable `env` names, else each of
+/// `defaults` in turn. On failure, the names tried and the loader's errors (each joined), for
+/// the backend's message.
+fn open_first(
+    env: &str,
+    defaults: &[&str],
+    open: fn(&str) -> std::result::Result<libloading::Library, libloading::Error>,
+) -> std::result::Result<(String, libloading::Library), (String, String)> {
+    let names: Vec<String> = match std::env::var(env) {
+        Ok(v) if !v.is_empty() => vec![v],
+        _ => defaults.iter().map(|s| s.to_string()).collect(),
+    };
+    let mut errors = Vec::new();
+    for name in &names {
+        match open(name) {
+            Ok(l) => return Ok((name.clone(), l)),
+            Err(e) => errors.push(e.to_string()),
+        }
+    }
+    Err((names.join(", "), errors.join("; ")))
+}
+
 /// The function `name` of `lib` (`lib_name` for the error).
 ///
 /// # Safety

@@ -3,7 +3,7 @@
 
 use std::ffi::{c_char, c_void, CStr};
 
-use super::{function, open_global};
+use super::{function, open_first, open_global};
 use crate::error::{Error, Result};
 
 /// Names tried in order: Debian 12's soname, the older one, the development symlink.
@@ -39,27 +39,12 @@ pub(super) struct OsMesa {
 impl OsMesa {
     /// Opens libOSMesa, or names what is missing and how to install it.
     pub(super) fn load() -> Result<OsMesa> {
-        let names: Vec<String> = match std::env::var(LIBRARY_ENV) {
-            Ok(v) if !v.is_empty() => vec![v],
-            _ => LIBRARY_NAMES.iter().map(|s| s.to_string()).collect(),
-        };
-        let mut errors = Vec::new();
-        let (name, library) = names
-            .iter()
-            .find_map(|n| match open_global(n) {
-                Ok(l) => Some((n.clone(), l)),
-                Err(e) => {
-                    errors.push(e.to_string());
-                    None
-                }
-            })
-            .ok_or_else(|| {
+        let (name, library) =
+            open_first(LIBRARY_ENV, &LIBRARY_NAMES, open_global).map_err(|(names, errors)| {
                 Error::Render(format!(
-                    "OSMesa is not installed: could not open {} ({}). Install it with \
-                     `sudo apt-get install libosmesa6`, point {LIBRARY_ENV} at the library, \
-                     or render with EGL (D3RQ_GL=egl)",
-                    names.join(", "),
-                    errors.join("; ")
+                    "OSMesa is not installed: could not open {names} ({errors}). Install it \
+                     with `sudo apt-get install libosmesa6`, point {LIBRARY_ENV} at the \
+                     library, or render with EGL (D3RQ_GL=egl)"
                 ))
             })?;
         // SAFETY: each type is the function's signature in GL/osmesa.h.
