@@ -155,13 +155,9 @@ fn handle(s: &mut Session, rx: &Receiver<ActorMessage>, shared: &Shared) -> Resu
     while let Ok(message) = rx.try_recv() {
         match message {
             ActorMessage::Episode(r) => {
-                s.counters.global_episode += 1;
-                s.counters.global_step = shared
-                    .steps
-                    .load(Ordering::Relaxed)
-                    .min(s.config.train_steps());
-                s.actor_rngs[r.actor] = r.rng;
-                let fps = (r.length * s.config.action_repeat as u64) as f64 / r.seconds.max(1e-9);
+                s.set_steps(shared.steps.load(Ordering::Relaxed));
+                s.set_actor_rng(r.actor, r.rng);
+                let fps = (r.length * s.config().action_repeat as u64) as f64 / r.seconds.max(1e-9);
                 s.log_episode(r.ret, r.length, fps, &format!("local-{}", r.actor))?;
             }
             ActorMessage::Failed(actor, message) => {
@@ -186,7 +182,7 @@ struct Remote {
 /// A version for the weights published now: the update count plus one, and the resume count
 /// above bit 40, so a resumed learner never reuses a number its previous life published.
 fn weights_version(s: &Session) -> u64 {
-    (u64::from(s.counters.resumes) << 40) | (s.counters.updates + 1)
+    (u64::from(s.counters().resumes) << 40) | (s.counters().updates + 1)
 }
 
 /// The run's id on the broker: `task/stamp_sSEED`, its directory's last two components.
@@ -196,22 +192,21 @@ fn broker_run_id(s: &Session) -> String {
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default()
     };
-    format!("{}/{}", name(s.dir.parent()), name(Some(&s.dir)))
+    format!("{}/{}", name(s.dir().parent()), name(Some(s.dir())))
 }
 
 fn open_remote(s: &mut Session, url: &str) -> Result<Remote, TrainError> {
     let shape = RunShape {
         run: s
-            .broker_cursor
-            .as_ref()
+            .broker_cursor()
             .map(|c| c.run.clone())
             .unwrap_or_else(|| broker_run_id(s)),
-        task: s.config.task.clone(),
+        task: s.config().task.clone(),
         layout: s.layout(),
-        action_dim: s.agent.spec().action_dim as usize,
+        action_dim: s.agent().spec().action_dim as usize,
     };
-    let broker = LearnerBroker::open(url, shape, s.config.to_toml(), s.broker_cursor.clone())?;
-    s.progress.note(&format!(
+    let broker = LearnerBroker::open(url, shape, s.config().to_toml(), s.broker_cursor().cloned())?;
+    s.progress().note(&format!(
         "broker {}: run {} — on other machines, `trainer actor --broker {}` joins it",
         broker.url(),
         broker.run(),
@@ -220,11 +215,11 @@ fn open_remote(s: &mut Session, url: &str) -> Result<Remote, TrainError> {
     let mut remote = Remote {
         broker,
         version: weights_version(s),
-        episode_steps: 1000 / s.config.action_repeat as u64,
+        episode_steps: 1000 / s.config().action_repeat as u64,
         episodes: 0,
         ingest_seconds: 0.0,
     };
-    let weights = s.agent.policy.host_weights()?;
+    let weights = s.agent().policy.host_weights()?;
     remote.broker.publish_weights(remote.version, &weights)?;
     Ok(remote)
 }
@@ -233,22 +228,21 @@ fn open_remote(s: &mut Session, url: &str) -> Result<Remote, TrainError> {
 /// (republishing the weights to a broker that lost them) and publishes the rate limits.
 fn ingest(s: &mut Session, remote: &mut Remote, shared: &Shared) -> Result<(), TrainError> {
     if remote.broker.heartbeat_if_due()? {
-        let weights = s.agent.policy.host_weights()?;
+        let weights = s.agent().policy.host_weights()?;
         remote.broker.publish_weights(remote.version, &weights)?;
     }
     let started = Instant::now();
     let received = remote.broker.poll()?;
     for r in received {
-        s.replay
+        s.replay()
             .write()
             .map_err(|_| crate::replay::PrefetchError::Poisoned)?
             .add_episode(&r.episode)?;
         let length = r.episode.len() as u64;
         let steps = shared.steps.fetch_add(length, Ordering::Relaxed) + length;
-        s.counters.global_episode += 1;
-        s.counters.global_step = steps.min(s.config.train_steps());
+        s.set_steps(steps);
         remote.episodes += 1;
-        let fps = (length * s.config.action_repeat as u64) as f64 / r.info.seconds.max(1e-9);
+        let fps = (length * s.config().action_repeat as u64) as f64 / r.info.seconds.max(1e-9);
         s.log_episode(
             r.info.episode_return,
             length,
@@ -261,11 +255,10 @@ fn ingest(s: &mut Session, remote: &mut Remote, shared: &Shared) -> Result<(), T
     // when it moved (every checkpoint, the regular ones and those after a failure, sees it).
     let cursor = remote.broker.cursor();
     let moved = s
-        .broker_cursor
-        .as_ref()
+        .broker_cursor()
         .is_none_or(|c| c.last_id != cursor.last_id || c.max_actor != cursor.max_actor);
     if moved {
-        s.broker_cursor = Some(cursor.clone());
+        s.set_broker_cursor(cursor.clone());
     }
     let steps = shared.steps.load(Ordering::Relaxed);
     let allowed = shared
@@ -274,7 +267,7 @@ fn ingest(s: &mut Session, remote: &mut Remote, shared: &Shared) -> Result<(), T
         .saturating_add(remote.episode_steps);
     remote.broker.publish_limits(steps, allowed)?;
     for note in remote.broker.take_notes() {
-        s.progress.note(&note);
+        s.progress().note(&note);
     }
     Ok(())
 }
@@ -282,32 +275,32 @@ fn ingest(s: &mut Session, remote: &mut Remote, shared: &Shared) -> Result<(), T
 /// Runs N local actors (and, with a broker, the remote ones) and the learner until
 /// `train_frames`.
 pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> {
-    let mut eval_env = make_env(&s.config, s.config.save_gif)?;
+    let mut eval_env = make_env(s.config(), s.config().save_gif)?;
     let mut eval_seed = Some(s.env_seed(EVAL_STREAM));
     let shared = Arc::new(Shared {
-        replay: Arc::clone(&s.replay),
-        steps: AtomicU64::new(s.counters.global_step),
+        replay: Arc::clone(s.replay()),
+        steps: AtomicU64::new(s.counters().global_step),
         allowed: AtomicU64::new(0), // set by the learner's loop before actors may act
         stop: AtomicBool::new(false),
         board: Board {
             version: AtomicU64::new(0),
-            weights: Mutex::new(Arc::new(s.agent.policy.host_weights()?)),
+            weights: Mutex::new(Arc::new(s.agent().policy.host_weights()?)),
         },
     });
-    let seed_steps = s.config.seed_steps();
-    let train_steps = s.config.train_steps();
-    let every = s.config.update_every_steps;
+    let seed_steps = s.config().seed_steps();
+    let train_steps = s.config().train_steps();
+    let every = s.config().update_every_steps;
     let (tx, rx) = mpsc::channel();
-    let mut cpu_spec = *s.agent.spec();
+    let mut cpu_spec = *s.agent().spec();
     cpu_spec.channels_last = false; // single observations: NCHW is as fast and simpler
     let mut handles: Vec<JoinHandle<()>> = Vec::new();
-    for index in 0..s.config.actors {
+    for index in 0..s.config().actors {
         let setup = ActorSetup {
             index,
-            config: s.config.clone(),
+            config: s.config().clone(),
             spec: cpu_spec,
-            schedule: s.schedule,
-            rng: s.actor_rngs[index].clone(),
+            schedule: s.schedule(),
+            rng: s.actor_rng(index).clone(),
             first_seed: s.env_seed(index as u64),
             seed_steps,
             train_steps,
@@ -347,20 +340,20 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
         let mut ready_since: Option<u64> = None;
         let mut updates_since = 0u64;
         // Steps the actors may run beyond the learner's ratio before waiting.
-        let slack = every * s.config.actors as u64;
+        let slack = every * s.config().actors as u64;
         loop {
             if let Some(r) = remote.as_mut() {
                 ingest(s, r, &shared)?;
             }
             handle(s, &rx, &shared)?;
             let steps = shared.steps.load(Ordering::Relaxed).min(train_steps);
-            s.counters.global_step = steps;
-            s.progress.set_frame(s.frame());
+            s.set_steps(steps);
+            s.progress().set_frame(s.frame());
             if s.eval_due_crossing() {
                 s.evaluate(eval_env.as_mut(), eval_seed.take())?;
             }
             if s.checkpoint_if_due()? {
-                if let (Some(r), Some(cursor)) = (remote.as_mut(), s.broker_cursor.as_ref()) {
+                if let (Some(r), Some(cursor)) = (remote.as_mut(), s.broker_cursor()) {
                     r.broker.trim_to(cursor)?;
                 }
             }
@@ -368,8 +361,8 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
                 break;
             }
             if ready_since.is_none() {
-                let replay_steps = s.replay.read().map(|r| r.steps_added()).unwrap_or(0);
-                let needed = seed_steps.max(s.config.nstep as u64 + 1);
+                let replay_steps = s.replay().read().map(|r| r.steps_added()).unwrap_or(0);
+                let needed = seed_steps.max(s.config().nstep as u64 + 1);
                 if steps >= seed_steps && replay_steps >= needed {
                     ready_since = Some(steps);
                 } else {
@@ -398,11 +391,11 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
                     Ordering::Relaxed,
                 );
                 since_publish += 1;
-                if since_publish >= s.config.actor_sync_every {
-                    publish(&shared, &s.agent.policy)?;
+                if since_publish >= s.config().actor_sync_every {
+                    publish(&shared, &s.agent().policy)?;
                     if let Some(r) = remote.as_mut() {
                         r.version = weights_version(s);
-                        let weights = s.agent.policy.host_weights()?;
+                        let weights = s.agent().policy.host_weights()?;
                         r.broker.publish_weights(r.version, &weights)?;
                     }
                     since_publish = 0;
@@ -419,15 +412,15 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
     }
     if let Err(TrainError::Broker(e)) = result {
         // The broker stayed unreachable: keep what was learnt, as for a failed actor.
-        s.counters.global_step = shared.steps.load(Ordering::Relaxed).min(train_steps);
+        s.set_steps(shared.steps.load(Ordering::Relaxed));
         return match s.checkpoint() {
             Ok(()) => Err(TrainError::BrokerStopped {
                 message: e.to_string(),
                 frame: s.frame(),
-                dir: s.dir.clone(),
+                dir: s.dir().to_path_buf(),
             }),
             Err(c) => {
-                s.progress.note(&format!("{e}"));
+                s.progress().note(&format!("{e}"));
                 Err(c)
             }
         };
@@ -435,13 +428,13 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
     if let Err(TrainError::Actor { actor, message }) = result {
         // An actor's env failed (a worker that crashed or hangs): the learner and the replay
         // of whole episodes are intact, so keep them and let the run be resumed from here.
-        s.counters.global_step = shared.steps.load(Ordering::Relaxed).min(train_steps);
+        s.set_steps(shared.steps.load(Ordering::Relaxed));
         return match s.checkpoint() {
             Ok(()) => Err(TrainError::ActorStopped {
                 actor,
                 message,
                 frame: s.frame(),
-                dir: s.dir.clone(),
+                dir: s.dir().to_path_buf(),
             }),
             Err(e) => Err(TrainError::Actor {
                 actor,
@@ -451,13 +444,13 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
     }
     result?;
     handle(s, &rx, &shared)?;
-    s.counters.global_step = shared.steps.load(Ordering::Relaxed).min(train_steps);
+    s.set_steps(shared.steps.load(Ordering::Relaxed));
     s.final_eval(eval_env.as_mut(), eval_seed)?;
     s.checkpoint()?;
     if let Some(mut r) = remote {
         r.broker.finish()?;
         let wall = loop_started.elapsed().as_secs_f64();
-        s.progress.note(&format!(
+        s.progress().note(&format!(
             "broker: {} episodes from remote actors, {} messages dropped; the learner spent \
              {:.1} s on them ({:.1} % of its wall time, {:.1} ms per episode: reads, checks, \
              replay inserts, logs)",
@@ -469,6 +462,6 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
         ));
     }
     s.join_gif_writer();
-    s.progress.finish();
+    s.progress().finish();
     Ok(())
 }

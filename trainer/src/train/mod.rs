@@ -3,10 +3,13 @@
 //! synchronous loop for one actor, N actor threads otherwise; checkpoints and resume.
 
 pub(crate) mod acting;
+mod clock;
 mod distributed;
 pub mod error;
 pub mod eval;
 mod progress;
+mod replay_budget;
+mod run_logs;
 pub mod session;
 mod sync_loop;
 
@@ -58,7 +61,7 @@ pub fn train(options: &TrainOptions) -> Result<PathBuf, TrainError> {
         drop(probe);
         distributed::run(&mut session, options.broker.as_deref())?;
     }
-    Ok(session.dir.clone())
+    Ok(session.dir().to_path_buf())
 }
 
 /// Reads the configuration of the run in `dir` (its `config.toml`).

@@ -7,103 +7,56 @@ use std::time::Instant;
 
 use tch::Device;
 
-use crate::agent::{Agent, AgentSpec, Batch, UpdateValues};
+use crate::agent::{Agent, AgentSpec, Batch};
+use crate::broker::BrokerCursor;
 use crate::checkpoint::{self, Counters, TrainState, CHECKPOINT_FILE};
 use crate::config::{Config, ObsMode};
-use crate::csv_log::{CsvLog, Row};
+use crate::csv_log::Row;
 use crate::device;
 use crate::env::AgentEnv;
-use crate::plot::{write_curve, Curve};
 use crate::replay::{ObsLayout, Prefetcher, Replay, REPLAY_FILE};
 use crate::rng::Rng;
-use crate::run_dir::{self, Versions, CURVE_PNG, EVAL_CSV, EVAL_GIF, TRAIN_CSV};
+use crate::run_dir::{self, Versions};
 use crate::schedule::Schedule;
+use crate::train::clock::RunClock;
 use crate::train::error::TrainError;
 use crate::train::eval::evaluate;
 use crate::train::progress::Progress;
+use crate::train::replay_budget::{mem_available, ReplayBudget};
+use crate::train::run_logs::{MetricsAcc, RunLogs};
 
-/// Running means of update statistics between two log rows.
-#[derive(Debug, Default, Clone)]
-pub struct MetricsAcc {
-    sum: UpdateValues,
-    count: u64,
-}
-
-impl MetricsAcc {
-    /// Adds one update's values.
-    pub fn add(&mut self, v: UpdateValues) {
-        self.sum.critic_loss += v.critic_loss;
-        self.sum.actor_loss += v.actor_loss;
-        self.sum.q_mean += v.q_mean;
-        self.count += 1;
-    }
-
-    /// The means (`None` without updates), then resets.
-    pub fn take(&mut self) -> (Option<f64>, Option<f64>, Option<f64>) {
-        let out = if self.count == 0 {
-            (None, None, None)
-        } else {
-            let n = self.count as f64;
-            (
-                Some(self.sum.critic_loss / n),
-                Some(self.sum.actor_loss / n),
-                Some(self.sum.q_mean / n),
-            )
-        };
-        *self = Self::default();
-        out
-    }
-}
-
-/// Bytes of memory the kernel says are available.
-fn mem_available() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
-}
-
-/// A training run in progress.
+/// A training run in progress. The loops (`sync_loop`, `distributed`) drive it through its
+/// methods; what it holds stays consistent (steps never pass the run's end, an episode is
+/// counted when it is logged).
 pub struct Session {
-    /// The resolved configuration.
-    pub config: Config,
-    /// The run directory.
-    pub dir: PathBuf,
-    /// The learner's device.
-    pub device: Device,
-    /// The learner's agent.
-    pub agent: Agent,
-    /// The replay, shared with the sampler thread and actors.
-    pub replay: Arc<RwLock<Replay>>,
-    /// Counters.
-    pub counters: Counters,
-    /// The sampler's RNG state after the last batch used.
-    pub sampler_rng: Rng,
-    /// Actor RNG states.
-    pub actor_rngs: Vec<Rng>,
-    /// σ schedule.
-    pub schedule: Schedule,
-    /// Progress bar.
-    pub progress: Progress,
+    config: Config,
+    dir: PathBuf,
+    agent: Agent,
+    /// Shared with the sampler thread and the actors.
+    replay: Arc<RwLock<Replay>>,
+    layout: ObsLayout,
+    schedule: Schedule,
+    progress: Progress,
+    logs: RunLogs,
+    clock: RunClock,
     /// Update statistics since the last training row.
-    pub metrics: MetricsAcc,
-    /// With remote actors: the learner's place in the broker's episode stream, checkpointed.
-    pub broker_cursor: Option<crate::broker::BrokerCursor>,
+    metrics: MetricsAcc,
+    // What a checkpoint stores besides the weights and the replay.
+    counters: Counters,
+    /// The sampler's RNG state after the last batch used.
+    sampler_rng: Rng,
+    actor_rngs: Vec<Rng>,
+    /// With remote actors: the learner's place in the broker's episode stream.
+    broker_cursor: Option<BrokerCursor>,
     last_eval_frame: Option<u64>,
     last_ckpt_frame: u64,
-    train_log: CsvLog,
-    eval_log: CsvLog,
-    eval_points: Vec<(u64, f64)>,
-    train_points: Vec<(u64, f64)>,
-    started: Instant,
-    wall_base: f64,
-    last_eval_time: Instant,
-    last_eval_frame_counted: u64,
     resumed: bool,
-    layout: ObsLayout,
-    versions: Versions,
-    gif_writer: Option<std::thread::JoinHandle<()>>,
-    eval_seconds: f64,
+}
+
+/// What a run directory's checkpoint restores.
+struct Restored {
+    state: TrainState,
+    replay: Option<Replay>,
 }
 
 impl Session {
@@ -125,76 +78,25 @@ impl Session {
         tch::manual_seed(config.seed as i64);
         let mut agent = Agent::new(spec, device);
         let layout = probe.replay_layout();
-        let versions = Versions::current();
+        let budget = ReplayBudget::new(&config, layout, probe.action_dim());
 
-        let (dir, ckpt) = match resume {
+        let (dir, restored) = match resume {
             None => (run_dir::create(&config)?, None),
             Some(dir) => {
-                let path = dir.join(CHECKPOINT_FILE);
-                if !path.exists() {
-                    return Err(TrainError::Resume {
-                        path: dir.to_path_buf(),
-                        reason: format!(
-                            "no {CHECKPOINT_FILE} in it (the run stopped before its first checkpoint, \
-                             or this is not a run directory); start a new run instead"
-                        ),
-                    });
-                }
-                let ckpt = checkpoint::load(&path)?;
-                agent.load_state(|n| ckpt.tensor(n))?;
-                run_dir::write_config(dir, &config)?;
-                (dir.to_path_buf(), Some(ckpt))
+                let restored = restore(dir, &config, &mut agent, layout, probe.action_dim())?;
+                (dir.to_path_buf(), Some(restored))
             }
         };
-
-        let mut counters = Counters::default();
-        let mut sampler_rng = Rng::for_stream(config.seed, 1 << 20);
-        let mut actor_rngs: Vec<Rng> = (0..config.actors as u64)
-            .map(|i| Rng::for_stream(config.seed, i))
-            .collect();
-        let mut last_eval_frame = None;
-        let mut replay = None;
-        if let Some(ckpt) = &ckpt {
-            counters = ckpt.state.counters.clone();
-            counters.resumes += 1;
-            sampler_rng = ckpt.state.sampler_rng.clone();
-            for (dst, src) in actor_rngs.iter_mut().zip(&ckpt.state.actor_rngs) {
-                *dst = src.clone();
-            }
-            last_eval_frame = ckpt.state.last_eval_frame;
-            let frame = counters.global_step * config.action_repeat as u64;
-            // Rows logged after the checkpoint are re-done by the resumed run. An evaluation
-            // logged after the checkpoint but at its frame is re-done too, hence its own bound.
-            CsvLog::truncate_after(&dir.join(TRAIN_CSV), Some(frame))?;
-            CsvLog::truncate_after(&dir.join(EVAL_CSV), last_eval_frame)?;
-            let saved = dir.join(REPLAY_FILE);
-            if ckpt.state.has_replay && saved.exists() {
-                replay = Some(Replay::load(
-                    &saved,
-                    layout,
-                    probe.action_dim(),
-                    config.replay_capacity,
-                )?);
-            }
-        }
+        let has_saved_replay = restored.as_ref().is_some_and(|r| r.state.has_replay);
+        let (state, replay) = match restored {
+            Some(Restored { state, replay }) => (Some(state), replay),
+            None => (None, None),
+        };
         let resumed_replay = replay.is_some();
         let replay = match replay {
             Some(r) => r,
             None => {
-                let bytes_per = Replay::bytes_per_slot(layout, probe.action_dim());
-                let fill = (config.replay_capacity as u64).min(config.train_steps() + 1000);
-                let needed = fill * bytes_per as u64;
-                if let Some(avail) = mem_available() {
-                    if needed as f64 > 0.9 * avail as f64 {
-                        return Err(TrainError::ReplayTooLarge {
-                            needed_gb: needed as f64 / 1e9,
-                            available_gb: avail as f64 / 1e9,
-                            transitions: fill,
-                            bytes_per,
-                            suggest: (0.7 * avail as f64 / bytes_per as f64) as u64,
-                        });
-                    }
-                }
+                budget.check_fits(mem_available())?;
                 Replay::new(
                     layout,
                     probe.action_dim(),
@@ -204,48 +106,37 @@ impl Session {
                 )
             }
         };
+
+        let mut counters = Counters::default();
+        let mut sampler_rng = Rng::for_stream(config.seed, 1 << 20);
+        let mut actor_rngs: Vec<Rng> = (0..config.actors as u64)
+            .map(|i| Rng::for_stream(config.seed, i))
+            .collect();
+        let (mut last_eval_frame, mut broker_cursor) = (None, None);
+        if let Some(state) = &state {
+            counters = state.counters.clone();
+            counters.resumes += 1;
+            sampler_rng = state.sampler_rng.clone();
+            for (dst, src) in actor_rngs.iter_mut().zip(&state.actor_rngs) {
+                *dst = src.clone();
+            }
+            last_eval_frame = state.last_eval_frame;
+            broker_cursor = state.broker.clone();
+        }
         let frame = counters.global_step * config.action_repeat as u64;
         let progress = Progress::new(config.train_frames, frame, show_progress);
-        let bytes_per = Replay::bytes_per_slot(layout, probe.action_dim());
-        let fill = (config.replay_capacity as u64).min(config.train_steps() + 1000);
         progress.note(&format!(
-            "run {}\n  {} {:?} obs, {:?} critic, encoder {:?}{}, MLPs {:?}; {} on {}; replay \
-             capacity {} × {} B = {:.2} GB (this run fills {:.2} GB{})",
+            "run {}\n  {}; {}",
             dir.display(),
-            config.task,
-            config.obs,
-            config.critic,
-            config.precision,
-            if config.channels_last {
-                " channels-last"
-            } else {
-                ""
-            },
-            config.mlp_precision,
-            if config.actors == 1 {
-                "1 actor (synchronous)".to_string()
-            } else if config.actors == 0 {
-                "no local actors (remote ones through the broker)".to_string()
-            } else {
-                format!("{} actors", config.actors)
-            },
-            device::describe(device),
-            config.replay_capacity,
-            bytes_per,
-            config.replay_capacity as f64 * bytes_per as f64 / 1e9,
-            fill as f64 * bytes_per as f64 / 1e9,
-            if resumed_replay {
-                ", restored from replay.d3rq"
-            } else {
-                ""
-            }
+            describe(&config, device),
+            budget.describe(resumed_replay)
         ));
-        if let Some(ckpt) = &ckpt {
+        if state.is_some() {
             progress.note(&format!(
                 "resumed at frame {frame} (step {}, {} updates){}",
                 counters.global_step,
                 counters.updates,
-                if ckpt.state.has_replay && !resumed_replay {
+                if has_saved_replay && !resumed_replay {
                     "; replay.d3rq missing, the replay is rebuilt"
                 } else if resumed_replay {
                     ""
@@ -254,42 +145,91 @@ impl Session {
                 }
             ));
         }
-        run_dir::write_run_info(&dir, &device::describe(device), counters.resumes, &versions)?;
-        let train_log = CsvLog::open(&dir.join(TRAIN_CSV))?;
-        let eval_log = CsvLog::open(&dir.join(EVAL_CSV))?;
-        let eval_points = CsvLog::read_returns(&dir.join(EVAL_CSV));
-        let train_points = CsvLog::read_returns(&dir.join(TRAIN_CSV));
-        let wall_base = counters.wall_seconds;
-        let broker_cursor = ckpt.as_ref().and_then(|c| c.state.broker.clone());
+        run_dir::write_run_info(
+            &dir,
+            &device::describe(device),
+            counters.resumes,
+            &Versions::current(),
+        )?;
         Ok(Session {
-            broker_cursor,
+            logs: RunLogs::open(&dir)?,
+            clock: RunClock::start(counters.wall_seconds, frame),
             last_ckpt_frame: frame,
-            resumed: ckpt.is_some(),
+            resumed: state.is_some(),
             config,
             dir,
-            device,
             agent,
             replay: Arc::new(RwLock::new(replay)),
-            counters,
-            sampler_rng,
-            actor_rngs,
+            layout,
             schedule,
             progress,
             metrics: MetricsAcc::default(),
+            counters,
+            sampler_rng,
+            actor_rngs,
+            broker_cursor,
             last_eval_frame,
-            train_log,
-            eval_log,
-            eval_points,
-            train_points,
-            started: Instant::now(),
-            wall_base,
-            last_eval_time: Instant::now(),
-            last_eval_frame_counted: frame,
-            layout,
-            versions,
-            gif_writer: None,
-            eval_seconds: 0.0,
         })
+    }
+
+    /// The resolved configuration.
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// The run directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// The learner's agent.
+    pub fn agent(&self) -> &Agent {
+        &self.agent
+    }
+
+    /// The replay, shared with the sampler thread and actors.
+    pub fn replay(&self) -> &Arc<RwLock<Replay>> {
+        &self.replay
+    }
+
+    /// The σ schedule.
+    pub fn schedule(&self) -> Schedule {
+        self.schedule
+    }
+
+    /// The progress bar (and the run's notes on stderr).
+    pub fn progress(&self) -> &Progress {
+        &self.progress
+    }
+
+    /// Steps, episodes, updates and resumes so far.
+    pub fn counters(&self) -> &Counters {
+        &self.counters
+    }
+
+    /// Sets the agent steps taken over all actors, capped at the run's end.
+    pub fn set_steps(&mut self, steps: u64) {
+        self.counters.global_step = steps.min(self.config.train_steps());
+    }
+
+    /// The RNG state of actor `index`.
+    pub fn actor_rng(&self, index: usize) -> &Rng {
+        &self.actor_rngs[index]
+    }
+
+    /// Records actor `index`'s RNG state after its last finished episode (checkpointed).
+    pub fn set_actor_rng(&mut self, index: usize, rng: Rng) {
+        self.actor_rngs[index] = rng;
+    }
+
+    /// With remote actors: the learner's place in the broker's episode stream.
+    pub fn broker_cursor(&self) -> Option<&BrokerCursor> {
+        self.broker_cursor.as_ref()
+    }
+
+    /// Records the broker cursor that matches the replay and counters (checkpointed with them).
+    pub fn set_broker_cursor(&mut self, cursor: BrokerCursor) {
+        self.broker_cursor = Some(cursor);
     }
 
     /// Frames so far.
@@ -299,17 +239,12 @@ impl Session {
 
     /// Training wall time so far (over resumes).
     pub fn wall(&self) -> f64 {
-        self.wall_base + self.started.elapsed().as_secs_f64()
+        self.clock.wall()
     }
 
     /// The replay's layout.
     pub fn layout(&self) -> ObsLayout {
         self.layout
-    }
-
-    /// Versions of this build.
-    pub fn versions(&self) -> &Versions {
-        &self.versions
     }
 
     /// The seed for the first reset of env stream `stream` (0.. actors, `EVAL_STREAM` for the
@@ -339,7 +274,7 @@ impl Session {
 
     /// Starts the sampler thread for this run.
     pub fn prefetcher(&self) -> Prefetcher<Batch> {
-        let device = self.device;
+        let device = self.agent.device();
         let channels_last = self.config.channels_last;
         Prefetcher::spawn(
             Arc::clone(&self.replay),
@@ -362,7 +297,8 @@ impl Session {
         Ok(())
     }
 
-    /// Logs a finished training episode collected by `actor` (`local-K`, `remote-K`).
+    /// Counts and logs a finished training episode collected by `actor` (`local-K`,
+    /// `remote-K`).
     pub fn log_episode(
         &mut self,
         ret: f64,
@@ -370,6 +306,7 @@ impl Session {
         fps: f64,
         actor: &str,
     ) -> Result<(), TrainError> {
+        self.counters.global_episode += 1;
         let (critic_loss, actor_loss, mean_q) = self.metrics.take();
         let frame = self.frame();
         let row = Row {
@@ -388,8 +325,7 @@ impl Session {
             wall_s: self.wall(),
             actor: actor.to_string(),
         };
-        self.train_log.write(&row)?;
-        self.train_points.push((frame, ret));
+        self.logs.train_row(&row)?;
         self.progress.episode(frame, ret, fps);
         Ok(())
     }
@@ -427,25 +363,12 @@ impl Session {
             self.config.save_gif,
         )?;
         if let Some(recording) = result.recording.take() {
-            // GIF encoding (NeuQuant) takes seconds: a background thread does it, one at a time.
-            self.join_gif_writer();
-            let path = self.dir.join(EVAL_GIF);
-            self.gif_writer = std::thread::Builder::new()
-                .name("gif-writer".into())
-                .spawn(move || {
-                    // A GIF that cannot be written is not worth stopping training for.
-                    if let Err(e) = recording.save(&path) {
-                        eprintln!("warning: {e}");
-                    }
-                })
-                .ok();
+            self.logs.write_gif(recording);
         }
-        self.eval_seconds += eval_start.elapsed().as_secs_f64();
         let frame = self.frame();
-        let fps = (frame - self.last_eval_frame_counted.min(frame)) as f64
-            / self.last_eval_time.elapsed().as_secs_f64().max(1e-9);
-        self.last_eval_time = Instant::now();
-        self.last_eval_frame_counted = frame;
+        let fps = self
+            .clock
+            .eval_done(frame, eval_start.elapsed().as_secs_f64());
         let row = Row {
             frame,
             step: self.counters.global_step,
@@ -462,8 +385,7 @@ impl Session {
             wall_s: self.wall(),
             actor: "learner".into(),
         };
-        self.eval_log.write(&row)?;
-        self.eval_points.push((frame, result.mean));
+        self.logs.eval_row(&row)?;
         self.last_eval_frame = Some(frame);
         self.progress.eval(frame, result.mean, result.std);
         if result.physics_errors > 0 {
@@ -476,12 +398,7 @@ impl Session {
             "{} — {:?} critic, {:?} obs, seed {}",
             self.config.task, self.config.critic, self.config.obs, self.config.seed
         );
-        let curve = Curve {
-            title: &title,
-            eval: &self.eval_points,
-            train: &self.train_points,
-        };
-        if let Err(e) = write_curve(&self.dir.join(CURVE_PNG), &curve) {
+        if let Err(e) = self.logs.redraw_curve(&title) {
             self.progress.note(&format!("warning: {e}"));
         }
         Ok(())
@@ -489,14 +406,12 @@ impl Session {
 
     /// Waits for the GIF being written, if any.
     pub fn join_gif_writer(&mut self) {
-        if let Some(h) = self.gif_writer.take() {
-            let _ = h.join();
-        }
+        self.logs.join_gif_writer();
     }
 
     /// Seconds spent evaluating since the last call (excluded from training FPS).
     pub fn take_eval_seconds(&mut self) -> f64 {
-        std::mem::take(&mut self.eval_seconds)
+        self.clock.take_eval_seconds()
     }
 
     /// Evaluates at the end of training unless that frame was just evaluated.
@@ -553,3 +468,66 @@ impl Session {
 
 /// Env stream of the evaluation environment.
 pub const EVAL_STREAM: u64 = u64::MAX;
+
+/// Reads the checkpoint of the run in `dir` into `agent`, cuts its logs back to it, and loads
+/// its saved replay if it has one; writes the configuration the resumed run uses.
+fn restore(
+    dir: &Path,
+    config: &Config,
+    agent: &mut Agent,
+    layout: ObsLayout,
+    action_dim: usize,
+) -> Result<Restored, TrainError> {
+    let path = dir.join(CHECKPOINT_FILE);
+    if !path.exists() {
+        return Err(TrainError::Resume {
+            path: dir.to_path_buf(),
+            reason: format!(
+                "no {CHECKPOINT_FILE} in it (the run stopped before its first checkpoint, \
+                 or this is not a run directory); start a new run instead"
+            ),
+        });
+    }
+    let ckpt = checkpoint::load(&path)?;
+    agent.load_state(|n| ckpt.tensor(n))?;
+    run_dir::write_config(dir, config)?;
+    let state = ckpt.state;
+    let frame = state.counters.global_step * config.action_repeat as u64;
+    RunLogs::truncate_for_resume(dir, frame, state.last_eval_frame)?;
+    let saved = dir.join(REPLAY_FILE);
+    let replay = if state.has_replay && saved.exists() {
+        Some(Replay::load(
+            &saved,
+            layout,
+            action_dim,
+            config.replay_capacity,
+        )?)
+    } else {
+        None
+    };
+    Ok(Restored { state, replay })
+}
+
+/// `TASK Pixels obs, Distributional critic, encoder Bf16 channels-last, MLPs F32; 1 actor
+/// (synchronous) on cpu (2 threads)`, for the run's first lines.
+fn describe(config: &Config, device: Device) -> String {
+    let actors = match config.actors {
+        0 => "no local actors (remote ones through the broker)".to_string(),
+        1 => "1 actor (synchronous)".to_string(),
+        n => format!("{n} actors"),
+    };
+    format!(
+        "{} {:?} obs, {:?} critic, encoder {:?}{}, MLPs {:?}; {actors} on {}",
+        config.task,
+        config.obs,
+        config.critic,
+        config.precision,
+        if config.channels_last {
+            " channels-last"
+        } else {
+            ""
+        },
+        config.mlp_precision,
+        device::describe(device),
+    )
+}

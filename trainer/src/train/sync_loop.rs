@@ -12,27 +12,27 @@ use crate::train::session::{Session, EVAL_STREAM};
 
 /// Runs the loop until `train_frames`, then evaluates and checkpoints a last time.
 pub fn run(s: &mut Session, mut env: Box<dyn AgentEnv>) -> Result<(), TrainError> {
-    let mut eval_env = make_env(&s.config, s.config.save_gif)?;
+    let mut eval_env = make_env(s.config(), s.config().save_gif)?;
     let mut eval_seed = Some(s.env_seed(EVAL_STREAM));
     let prefetcher = s.prefetcher();
     let action_dim = env.action_dim();
-    let seed_steps = s.config.seed_steps();
-    let train_steps = s.config.train_steps();
-    let mut rng = s.actor_rngs[0].clone();
+    let seed_steps = s.config().seed_steps();
+    let train_steps = s.config().train_steps();
+    let mut rng = s.actor_rng(0).clone();
     let mut episode = Episode::new(s.layout(), action_dim);
     env.reset(Some(s.env_seed(0)))?;
     episode.start(env.replay_obs())?;
     let (mut ep_return, mut ep_len, mut ep_start) = (0.0f64, 0u64, Instant::now());
-    let mut replay_steps = s.replay.read().map(|r| r.steps_added()).unwrap_or(0);
+    let mut replay_steps = s.replay().read().map(|r| r.steps_added()).unwrap_or(0);
 
-    while s.counters.global_step < train_steps {
+    while s.counters().global_step < train_steps {
         if s.eval_due() {
             s.evaluate(eval_env.as_mut(), eval_seed.take())?;
         }
-        let step = s.counters.global_step;
-        let std = s.schedule.value(step);
+        let step = s.counters().global_step;
+        let std = s.schedule().value(step);
         let mean = if step >= seed_steps {
-            Some(s.agent.policy.act_mean_host(env.observation())?)
+            Some(s.agent().policy.act_mean_host(env.observation())?)
         } else {
             None
         };
@@ -43,7 +43,7 @@ pub fn run(s: &mut Session, mut env: Box<dyn AgentEnv>) -> Result<(), TrainError
         let outcome = match env.step(&action) {
             Ok(out) => Some(out),
             Err(e) if e.is_physics() => {
-                s.progress
+                s.progress()
                     .note(&format!("warning: {e}; the episode ends here"));
                 None
             }
@@ -54,29 +54,28 @@ pub fn run(s: &mut Session, mut env: Box<dyn AgentEnv>) -> Result<(), TrainError
                 episode.push(&action, out.reward, out.discount, env.replay_obs())?;
                 ep_return += out.reward as f64;
                 ep_len += 1;
-                s.counters.global_step += 1;
+                s.set_steps(step + 1);
                 out.last
             }
             None => true,
         };
-        if s.counters.global_step.is_multiple_of(64) {
-            s.progress.set_frame(s.frame());
+        if s.counters().global_step.is_multiple_of(64) {
+            s.progress().set_frame(s.frame());
         }
         if last {
             {
                 let mut replay = s
-                    .replay
+                    .replay()
                     .write()
                     .map_err(|_| crate::replay::PrefetchError::Poisoned)?;
                 replay.add_episode(&episode)?;
                 replay_steps = replay.steps_added();
             }
-            s.counters.global_episode += 1;
             // Training frames per second: evaluation time inside the episode is left out.
             let seconds = ep_start.elapsed().as_secs_f64() - s.take_eval_seconds();
-            let fps = (ep_len * s.config.action_repeat as u64) as f64 / seconds.max(1e-9);
+            let fps = (ep_len * s.config().action_repeat as u64) as f64 / seconds.max(1e-9);
             s.log_episode(ep_return, ep_len, fps, "local-0")?;
-            s.actor_rngs[0] = rng.clone();
+            s.set_actor_rng(0, rng.clone());
             // An evaluation due at this frame runs before the checkpoint, so a checkpoint holds
             // the return of the very weights it stores (`trainer export` writes it as metadata).
             if s.eval_due() {
@@ -90,10 +89,10 @@ pub fn run(s: &mut Session, mut env: Box<dyn AgentEnv>) -> Result<(), TrainError
             (ep_return, ep_len, ep_start) = (0.0, 0, Instant::now());
         }
     }
-    s.actor_rngs[0] = rng;
+    s.set_actor_rng(0, rng);
     s.final_eval(eval_env.as_mut(), eval_seed)?;
     s.checkpoint()?;
     s.join_gif_writer();
-    s.progress.finish();
+    s.progress().finish();
     Ok(())
 }
