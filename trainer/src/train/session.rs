@@ -41,7 +41,13 @@ pub struct Session {
     clock: RunClock,
     /// Update statistics since the last training row.
     metrics: MetricsAcc,
-    // What a checkpoint stores besides the weights and the replay.
+    position: Position,
+    last_ckpt_frame: u64,
+    resumed: bool,
+}
+
+/// Where a run is: what a checkpoint stores besides the weights and the replay.
+struct Position {
     counters: Counters,
     /// The sampler's RNG state after the last batch used.
     sampler_rng: Rng,
@@ -49,13 +55,44 @@ pub struct Session {
     /// With remote actors: the learner's place in the broker's episode stream.
     broker_cursor: Option<BrokerCursor>,
     last_eval_frame: Option<u64>,
-    last_ckpt_frame: u64,
-    resumed: bool,
+}
+
+impl Position {
+    /// A new run's: counters at zero, RNG streams from the seed.
+    fn fresh(config: &Config) -> Self {
+        Position {
+            counters: Counters::default(),
+            sampler_rng: Rng::for_stream(config.seed, 1 << 20),
+            actor_rngs: (0..config.actors as u64)
+                .map(|i| Rng::for_stream(config.seed, i))
+                .collect(),
+            broker_cursor: None,
+            last_eval_frame: None,
+        }
+    }
+
+    /// A resumed run's: the checkpoint's, one more resume counted. Actors beyond those the
+    /// checkpoint has (a resume with more of them) start from their seed streams.
+    fn resumed(state: TrainState, config: &Config) -> Self {
+        let mut position = Position::fresh(config);
+        for (dst, src) in position.actor_rngs.iter_mut().zip(state.actor_rngs) {
+            *dst = src;
+        }
+        position.counters = state.counters;
+        position.counters.resumes += 1;
+        position.sampler_rng = state.sampler_rng;
+        position.broker_cursor = state.broker;
+        position.last_eval_frame = state.last_eval_frame;
+        position
+    }
 }
 
 /// What a run directory's checkpoint restores.
 struct Restored {
-    state: TrainState,
+    position: Position,
+    /// The checkpoint says the replay was saved with it.
+    had_replay: bool,
+    /// The saved replay, when it was saved and is still there.
     replay: Option<Replay>,
 }
 
@@ -87,12 +124,12 @@ impl Session {
                 (dir.to_path_buf(), Some(restored))
             }
         };
-        let has_saved_replay = restored.as_ref().is_some_and(|r| r.state.has_replay);
-        let (state, replay) = match restored {
-            Some(Restored { state, replay }) => (Some(state), replay),
-            None => (None, None),
+        let resumed = restored.is_some();
+        let (position, had_replay, replay) = match restored {
+            Some(r) => (r.position, r.had_replay, r.replay),
+            None => (Position::fresh(&config), false, None),
         };
-        let resumed_replay = replay.is_some();
+        let replay_restored = replay.is_some();
         let replay = match replay {
             Some(r) => r,
             None => {
@@ -107,42 +144,26 @@ impl Session {
             }
         };
 
-        let mut counters = Counters::default();
-        let mut sampler_rng = Rng::for_stream(config.seed, 1 << 20);
-        let mut actor_rngs: Vec<Rng> = (0..config.actors as u64)
-            .map(|i| Rng::for_stream(config.seed, i))
-            .collect();
-        let (mut last_eval_frame, mut broker_cursor) = (None, None);
-        if let Some(state) = &state {
-            counters = state.counters.clone();
-            counters.resumes += 1;
-            sampler_rng = state.sampler_rng.clone();
-            for (dst, src) in actor_rngs.iter_mut().zip(&state.actor_rngs) {
-                *dst = src.clone();
-            }
-            last_eval_frame = state.last_eval_frame;
-            broker_cursor = state.broker.clone();
-        }
+        let counters = &position.counters;
         let frame = counters.global_step * config.action_repeat as u64;
         let progress = Progress::new(config.train_frames, frame, show_progress);
         progress.note(&format!(
             "run {}\n  {}; {}",
             dir.display(),
             describe(&config, device),
-            budget.describe(resumed_replay)
+            budget.describe(replay_restored)
         ));
-        if state.is_some() {
-            progress.note(&format!(
-                "resumed at frame {frame} (step {}, {} updates){}",
-                counters.global_step,
-                counters.updates,
-                if has_saved_replay && !resumed_replay {
-                    "; replay.d3rq missing, the replay is rebuilt"
-                } else if resumed_replay {
-                    ""
-                } else {
+        if resumed {
+            let replay_note = match (had_replay, replay_restored) {
+                (_, true) => "",
+                (true, false) => "; replay.d3rq missing, the replay is rebuilt",
+                (false, false) => {
                     "; the replay is rebuilt from new experience before updates continue"
                 }
+            };
+            progress.note(&format!(
+                "resumed at frame {frame} (step {}, {} updates){replay_note}",
+                counters.global_step, counters.updates,
             ));
         }
         run_dir::write_run_info(
@@ -155,7 +176,7 @@ impl Session {
             logs: RunLogs::open(&dir)?,
             clock: RunClock::start(counters.wall_seconds, frame),
             last_ckpt_frame: frame,
-            resumed: state.is_some(),
+            resumed,
             config,
             dir,
             agent,
@@ -164,11 +185,7 @@ impl Session {
             schedule,
             progress,
             metrics: MetricsAcc::default(),
-            counters,
-            sampler_rng,
-            actor_rngs,
-            broker_cursor,
-            last_eval_frame,
+            position,
         })
     }
 
@@ -204,37 +221,37 @@ impl Session {
 
     /// Steps, episodes, updates and resumes so far.
     pub fn counters(&self) -> &Counters {
-        &self.counters
+        &self.position.counters
     }
 
     /// Sets the agent steps taken over all actors, capped at the run's end.
     pub fn set_steps(&mut self, steps: u64) {
-        self.counters.global_step = steps.min(self.config.train_steps());
+        self.position.counters.global_step = steps.min(self.config.train_steps());
     }
 
     /// The RNG state of actor `index`.
     pub fn actor_rng(&self, index: usize) -> &Rng {
-        &self.actor_rngs[index]
+        &self.position.actor_rngs[index]
     }
 
     /// Records actor `index`'s RNG state after its last finished episode (checkpointed).
     pub fn set_actor_rng(&mut self, index: usize, rng: Rng) {
-        self.actor_rngs[index] = rng;
+        self.position.actor_rngs[index] = rng;
     }
 
     /// With remote actors: the learner's place in the broker's episode stream.
     pub fn broker_cursor(&self) -> Option<&BrokerCursor> {
-        self.broker_cursor.as_ref()
+        self.position.broker_cursor.as_ref()
     }
 
     /// Records the broker cursor that matches the replay and counters (checkpointed with them).
     pub fn set_broker_cursor(&mut self, cursor: BrokerCursor) {
-        self.broker_cursor = Some(cursor);
+        self.position.broker_cursor = Some(cursor);
     }
 
     /// Frames so far.
     pub fn frame(&self) -> u64 {
-        self.counters.global_step * self.config.action_repeat as u64
+        self.position.counters.global_step * self.config.action_repeat as u64
     }
 
     /// Training wall time so far (over resumes).
@@ -256,7 +273,7 @@ impl Session {
             return (self.config.seed + base) as u32;
         }
         let mut r = Rng::for_stream(
-            self.config.seed ^ (u64::from(self.counters.resumes) << 40),
+            self.config.seed ^ (u64::from(self.position.counters.resumes) << 40),
             stream,
         );
         r.next_u64() as u32
@@ -280,7 +297,7 @@ impl Session {
             Arc::clone(&self.replay),
             self.config.batch_size,
             self.config.obs == ObsMode::Pixels,
-            self.sampler_rng.clone(),
+            self.position.sampler_rng.clone(),
             self.config.prefetch_batches,
             move |host| Batch::from_host(&host, device, channels_last),
         )
@@ -289,10 +306,10 @@ impl Session {
     /// One learner update with a prepared batch.
     pub fn update(&mut self, prefetcher: &Prefetcher<Batch>) -> Result<(), TrainError> {
         let prepared = prefetcher.next()?;
-        let std = self.schedule.value(self.counters.global_step);
+        let std = self.schedule.value(self.position.counters.global_step);
         let stats = self.agent.update(&prepared.item, std)?;
-        self.sampler_rng = prepared.rng_after;
-        self.counters.updates += 1;
+        self.position.sampler_rng = prepared.rng_after;
+        self.position.counters.updates += 1;
         self.metrics.add(stats.values()?);
         Ok(())
     }
@@ -306,13 +323,13 @@ impl Session {
         fps: f64,
         actor: &str,
     ) -> Result<(), TrainError> {
-        self.counters.global_episode += 1;
+        self.position.counters.global_episode += 1;
         let (critic_loss, actor_loss, mean_q) = self.metrics.take();
         let frame = self.frame();
         let row = Row {
             frame,
-            step: self.counters.global_step,
-            episode: self.counters.global_episode,
+            step: self.position.counters.global_step,
+            episode: self.position.counters.global_episode,
             episode_return: ret,
             episode_length: length as f64,
             return_std: None,
@@ -320,8 +337,8 @@ impl Session {
             critic_loss,
             actor_loss,
             mean_q,
-            stddev: self.schedule.value(self.counters.global_step),
-            updates: self.counters.updates,
+            stddev: self.schedule.value(self.position.counters.global_step),
+            updates: self.position.counters.updates,
             wall_s: self.wall(),
             actor: actor.to_string(),
         };
@@ -334,15 +351,15 @@ impl Session {
     /// from frame 0; never twice at one frame).
     pub fn eval_due(&self) -> bool {
         let every = (self.config.eval_every_frames / self.config.action_repeat as u64).max(1);
-        self.counters.global_step.is_multiple_of(every)
-            && self.last_eval_frame != Some(self.frame())
+        self.position.counters.global_step.is_multiple_of(every)
+            && self.position.last_eval_frame != Some(self.frame())
     }
 
     /// Whether an evaluation is due when steps advance in jumps (distributed actors): the
     /// frame count crossed a multiple of `eval_every_frames` since the last evaluation.
     pub fn eval_due_crossing(&self) -> bool {
         let every = self.config.eval_every_frames.max(1);
-        match self.last_eval_frame {
+        match self.position.last_eval_frame {
             None => true,
             Some(last) => self.frame() / every > last / every,
         }
@@ -371,8 +388,8 @@ impl Session {
             .eval_done(frame, eval_start.elapsed().as_secs_f64());
         let row = Row {
             frame,
-            step: self.counters.global_step,
-            episode: self.counters.global_episode,
+            step: self.position.counters.global_step,
+            episode: self.position.counters.global_episode,
             episode_return: result.mean,
             episode_length: result.mean_length,
             return_std: Some(result.std),
@@ -380,13 +397,13 @@ impl Session {
             critic_loss: None,
             actor_loss: None,
             mean_q: None,
-            stddev: self.schedule.value(self.counters.global_step),
-            updates: self.counters.updates,
+            stddev: self.schedule.value(self.position.counters.global_step),
+            updates: self.position.counters.updates,
             wall_s: self.wall(),
             actor: "learner".into(),
         };
         self.logs.eval_row(&row)?;
-        self.last_eval_frame = Some(frame);
+        self.position.last_eval_frame = Some(frame);
         self.progress.eval(frame, result.mean, result.std);
         if result.physics_errors > 0 {
             self.progress.note(&format!(
@@ -420,7 +437,7 @@ impl Session {
         env: &mut dyn AgentEnv,
         first_seed: Option<u32>,
     ) -> Result<(), TrainError> {
-        if self.last_eval_frame != Some(self.frame()) {
+        if self.position.last_eval_frame != Some(self.frame()) {
             self.evaluate(env, first_seed)?;
         }
         Ok(())
@@ -438,7 +455,7 @@ impl Session {
 
     /// Writes a checkpoint (and the replay with `save_replay`) now.
     pub fn checkpoint(&mut self) -> Result<(), TrainError> {
-        self.counters.wall_seconds = self.wall();
+        self.position.counters.wall_seconds = self.wall();
         if self.config.save_replay {
             // The replay first: a checkpoint that says it has a replay always finds one.
             let replay = self
@@ -448,13 +465,13 @@ impl Session {
             replay.save(&self.dir.join(REPLAY_FILE))?;
         }
         let state = TrainState {
-            counters: self.counters.clone(),
-            sampler_rng: self.sampler_rng.clone(),
-            actor_rngs: self.actor_rngs.clone(),
+            counters: self.position.counters.clone(),
+            sampler_rng: self.position.sampler_rng.clone(),
+            actor_rngs: self.position.actor_rngs.clone(),
             config_toml: self.config.to_toml(),
-            last_eval_frame: self.last_eval_frame,
+            last_eval_frame: self.position.last_eval_frame,
             has_replay: self.config.save_replay,
-            broker: self.broker_cursor.clone(),
+            broker: self.position.broker_cursor.clone(),
         };
         checkpoint::save(
             &self.dir.join(CHECKPOINT_FILE),
@@ -495,7 +512,8 @@ fn restore(
     let frame = state.counters.global_step * config.action_repeat as u64;
     RunLogs::truncate_for_resume(dir, frame, state.last_eval_frame)?;
     let saved = dir.join(REPLAY_FILE);
-    let replay = if state.has_replay && saved.exists() {
+    let had_replay = state.has_replay;
+    let replay = if had_replay && saved.exists() {
         Some(Replay::load(
             &saved,
             layout,
@@ -505,7 +523,11 @@ fn restore(
     } else {
         None
     };
-    Ok(Restored { state, replay })
+    Ok(Restored {
+        position: Position::resumed(state, config),
+        had_replay,
+        replay,
+    })
 }
 
 /// `TASK Pixels obs, Distributional critic, encoder Bf16 channels-last, MLPs F32; 1 actor
