@@ -16,7 +16,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use runtime::contract::{self, PolicyMetadata};
 use tch::Device;
-use trainer::agent::{AgentSpec, ObsShape, Policy};
+use trainer::agent::{AgentSpec, Policy};
 use trainer::config::{Config, UserLayers};
 use trainer::export::{export_policy, reference_actions, Observations};
 use trainer::fsio::write_bytes_atomically;
@@ -49,18 +49,7 @@ fn main() -> Result<()> {
     })?;
     let env = dmc::Env::new(dmc::suite::get(&args.task)?, &trainer::env::xml_dir())?;
     let bounds = env.action_spec();
-    let obs = if args.obs == "pixels" {
-        let side = dmc::PixelOptions::default().size as i64;
-        ObsShape::Pixels {
-            channels: (contract::CHANNELS_PER_FRAME * config.frame_stack) as i64,
-            height: side,
-            width: side,
-        }
-    } else {
-        ObsShape::State {
-            dim: env.observation_spec().len as i64,
-        }
-    };
+    let obs = trainer::env::obs_shape_of(&config, &env);
     let (kind, shape, stack) = obs.contract_form();
     tch::manual_seed(args.seed as i64);
     let policy = Policy::new(

@@ -2,7 +2,7 @@
 //! DeepMind Control Suite tasks. The algorithm is specified in `../shared/D3RQ.md`; where it is
 //! silent, DrQ-v2 (facebookresearch/drqv2) is the reference.
 //!
-//! Rooms: [`config`] (layered TOML), [`nets`] (encoder, actor, critic), [`distributional`]
+//! Rooms: [`config`] (layered TOML), [`obs_shape`] (what one observation is), [`nets`] (encoder, actor, critic), [`distributional`]
 //! (support, C51 projection, losses), [`agent`] (update step), [`optim`] (Adam with visible
 //! state), [`augment`] (random shift), [`replay`] (frame store, sampling, prefetch thread),
 //! [`schedule`] (σ schedules), [`rng`] (serialisable RNG), [`device`] (CPU/CUDA, threads),
@@ -26,6 +26,7 @@ pub mod export;
 pub mod fsio;
 pub mod memory;
 pub mod nets;
+pub mod obs_shape;
 pub mod optim;
 pub mod plot;
 pub mod replay;

@@ -44,7 +44,7 @@ fn a_process_env_equals_the_in_process_env() {
     worker.arg(ENV_WORKER_SUBCOMMAND);
     let mut remote = ProcessPixelAgentEnv::spawn_with(&config, worker).unwrap();
     assert_eq!(remote.obs_shape(), local.obs_shape());
-    assert_eq!(remote.replay_layout(), local.replay_layout());
+    assert_eq!(remote.obs_shape(), local.obs_shape());
     assert_eq!(remote.action_dim(), local.action_dim());
 
     let mut rng = Rng::new(9);

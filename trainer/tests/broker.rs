@@ -65,7 +65,7 @@ fn pixel_frames_arrive_byte_identical() {
     let shape = RunShape {
         run: "cartpole_balance/test_s7".into(),
         task: config.task.clone(),
-        layout: env.replay_layout(),
+        layout: env.obs_shape(),
         action_dim: env.action_dim(),
     };
     drop(env);
@@ -131,7 +131,7 @@ fn actors_leave_when_the_learner_is_gone_and_a_wrong_password_is_refused() {
     let shape = RunShape {
         run: "cartpole_balance/gone_s1".into(),
         task: config.task.clone(),
-        layout: trainer::replay::ObsLayout::State { dim: 5 },
+        layout: trainer::obs_shape::ObsShape::State { dim: 5 },
         action_dim: 1,
     };
     let mut learner = LearnerBroker::open(&server.url(), shape, config.to_toml(), None).unwrap();

@@ -4,13 +4,14 @@
 //! directory.
 
 use std::path::{Path, PathBuf};
+use trainer::obs_shape::ObsShape;
 
 use prost::Message;
 use runtime::contract::{self, ObsKind, PolicyMetadata};
 use runtime::{EngineChoice, EngineKind, LoadOptions, RuntimeError};
 use tch::{Device, Tensor};
 use tract_onnx::pb;
-use trainer::agent::{Agent, AgentSpec, ObsShape, Policy};
+use trainer::agent::{Agent, AgentSpec, Policy};
 use trainer::checkpoint::{self, Counters, TrainState, CHECKPOINT_FILE};
 use trainer::config::{Config, Precision, UserLayers};
 use trainer::csv_log::{CsvLog, Row};
@@ -61,7 +62,7 @@ fn state_shape(task: &str) -> (ObsShape, usize) {
     let env = task_env(task);
     (
         ObsShape::State {
-            dim: env.observation_spec().len as i64,
+            dim: env.observation_spec().len,
         },
         env.action_spec().len(),
     )
@@ -236,7 +237,7 @@ fn parity(config: &Config, task: &str, obs: ObsShape, actions: usize, name: &str
 fn pixel_policy_matches_libtorch() {
     let config = config("walker_walk", "pixels");
     let obs = ObsShape::Pixels {
-        channels: 9,
+        stack: 3,
         height: 84,
         width: 84,
     };
@@ -266,7 +267,7 @@ fn the_file_follows_the_contract() {
     tch::set_num_threads(1);
     let config = config("walker_walk", "pixels");
     let obs = ObsShape::Pixels {
-        channels: 9,
+        stack: 3,
         height: 84,
         width: 84,
     };
@@ -366,7 +367,7 @@ fn the_file_follows_the_contract() {
     };
     assert_eq!(
         tensor_type(&graph.input[0]),
-        (DataType::Float as i32, vec![1, dim])
+        (DataType::Float as i32, vec![1, dim as i64])
     );
 }
 
@@ -498,7 +499,7 @@ fn a_bf16_policy_exports_its_f32_master_weights() {
     tch::set_num_threads(1);
     let config = config("walker_walk", "pixels");
     let obs = ObsShape::Pixels {
-        channels: 9,
+        stack: 3,
         height: 84,
         width: 84,
     };

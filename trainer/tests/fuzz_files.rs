@@ -7,6 +7,7 @@
 //! hand with `D3RQ_FUZZ_SECONDS` (see the fuzzkit crate).
 
 use std::path::{Path, PathBuf};
+use trainer::obs_shape::ObsShape;
 
 use fuzzkit::{Campaign, CappedAlloc, Mutator, Outcome};
 use trainer::agent::HostWeights;
@@ -14,18 +15,18 @@ use trainer::broker::weights::{decode_weights, encode_weights};
 use trainer::broker::wire::{decode_episode, encode_episode, EpisodeInfo, RunShape};
 use trainer::checkpoint::{self, Counters, TrainState};
 use trainer::container::HEADER_LEN;
-use trainer::replay::{Episode, ObsLayout, ObsRef, Replay};
+use trainer::replay::{Episode, ObsRef, Replay};
 use trainer::rng::Rng;
 
 #[global_allocator]
 static ALLOC: CappedAlloc = CappedAlloc::new(1 << 30);
 
-const PIX: ObsLayout = ObsLayout::Pixels {
+const PIX: ObsShape = ObsShape::Pixels {
     stack: 3,
     height: 6,
     width: 6,
 };
-const STATE: ObsLayout = ObsLayout::State { dim: 5 };
+const STATE: ObsShape = ObsShape::State { dim: 5 };
 
 fn scratch(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("d3rq-fuzz-{name}-{}", std::process::id()));
@@ -33,19 +34,19 @@ fn scratch(name: &str) -> PathBuf {
     d
 }
 
-fn episode(layout: ObsLayout, steps: usize, seed: u8) -> Episode {
+fn episode(layout: ObsShape, steps: usize, seed: u8) -> Episode {
     let mut ep = Episode::new(layout, 2);
     let frame = |k: usize| vec![seed.wrapping_add(k as u8); layout.frame_len()];
     let state = |k: usize| vec![k as f32 * 0.1; layout.obs_len()];
     match layout {
-        ObsLayout::Pixels { .. } => ep.start(ObsRef::Frame(&frame(0))).unwrap(),
-        ObsLayout::State { .. } => ep.start(ObsRef::State(&state(0))).unwrap(),
+        ObsShape::Pixels { .. } => ep.start(ObsRef::Frame(&frame(0))).unwrap(),
+        ObsShape::State { .. } => ep.start(ObsRef::State(&state(0))).unwrap(),
     }
     for k in 1..=steps {
         let a = [0.5, -0.5];
         match layout {
-            ObsLayout::Pixels { .. } => ep.push(&a, 1.0, 1.0, ObsRef::Frame(&frame(k))),
-            ObsLayout::State { .. } => ep.push(&a, 1.0, 1.0, ObsRef::State(&state(k))),
+            ObsShape::Pixels { .. } => ep.push(&a, 1.0, 1.0, ObsRef::Frame(&frame(k))),
+            ObsShape::State { .. } => ep.push(&a, 1.0, 1.0, ObsRef::State(&state(k))),
         }
         .unwrap();
     }

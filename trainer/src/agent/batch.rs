@@ -2,6 +2,7 @@
 
 use tch::{Device, Kind, TchError, Tensor};
 
+use crate::obs_shape::ObsShape;
 use crate::replay::{BatchObs, HostBatch};
 
 /// One batch of transitions (see [`HostBatch`] for the meaning of each field).
@@ -41,17 +42,17 @@ impl Batch {
         let b = host.size as i64;
         let a = host.action_dim as i64;
         let shape: Vec<i64> = match host.layout {
-            crate::replay::ObsLayout::Pixels {
+            ObsShape::Pixels {
                 stack,
                 height,
                 width,
             } => vec![
                 b,
-                (stack * crate::replay::FRAME_CHANNELS) as i64,
+                (stack * crate::obs_shape::FRAME_CHANNELS) as i64,
                 height as i64,
                 width as i64,
             ],
-            crate::replay::ObsLayout::State { dim } => vec![b, dim as i64],
+            ObsShape::State { dim } => vec![b, dim as i64],
         };
         let to = |t: Tensor| -> Result<Tensor, TchError> {
             if device == Device::Cpu {

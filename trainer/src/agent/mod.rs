@@ -8,7 +8,7 @@ mod spec;
 
 pub use batch::Batch;
 pub use policy::{HostObs, HostWeights, Policy};
-pub use spec::{AgentSpec, ObsShape};
+pub use spec::AgentSpec;
 
 use tch::nn::VarStore;
 use tch::{Device, Kind, TchError, Tensor};

@@ -4,8 +4,9 @@
 use tch::nn::VarStore;
 use tch::{Device, TchError, Tensor};
 
-use super::spec::{AgentSpec, ObsShape};
+use super::spec::AgentSpec;
 use crate::nets::{Actor, Encoder};
+use crate::obs_shape::ObsShape;
 
 /// Encoder (pixels only) and actor with their parameter stores.
 #[derive(Debug)]
@@ -34,23 +35,19 @@ impl Policy {
     pub fn new(spec: AgentSpec, device: Device) -> Self {
         let encoder_vs = VarStore::new(device);
         let (encoder, repr_dim) = match spec.obs {
-            ObsShape::Pixels {
-                channels,
-                height,
-                width,
-            } => {
+            ObsShape::Pixels { height, width, .. } => {
                 let e = Encoder::new(
                     &encoder_vs.root(),
-                    channels,
-                    height,
-                    width,
+                    spec.obs.dims()[0] as i64,
+                    height as i64,
+                    width as i64,
                     spec.precision,
                     spec.channels_last,
                 );
                 let d = e.repr_dim();
                 (Some(e), d)
             }
-            ObsShape::State { dim } => (None, dim),
+            ObsShape::State { dim } => (None, dim as i64),
         };
         let actor_vs = VarStore::new(device);
         let actor = Actor::new(

@@ -2,56 +2,7 @@
 
 use crate::config::{Config, CriticKind, ObsMode, Precision};
 use crate::distributional::Support;
-
-/// Shape of one agent observation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ObsShape {
-    /// `u8[channels, height, width]` (a frame stack).
-    Pixels {
-        /// Stacked channels (3 · frame stack).
-        channels: i64,
-        /// Height.
-        height: i64,
-        /// Width.
-        width: i64,
-    },
-    /// `f32[dim]`.
-    State {
-        /// Vector length.
-        dim: i64,
-    },
-}
-
-impl ObsShape {
-    /// The observation as the runtime's contract describes it (the exported file's metadata):
-    /// kind, shape without the batch dimension, and frames stacked (3 channels each).
-    pub fn contract_form(&self) -> (runtime::ObsKind, Vec<usize>, u32) {
-        match *self {
-            ObsShape::Pixels {
-                channels,
-                height,
-                width,
-            } => (
-                runtime::ObsKind::Pixels,
-                vec![channels as usize, height as usize, width as usize],
-                (channels as usize / runtime::contract::CHANNELS_PER_FRAME) as u32,
-            ),
-            ObsShape::State { dim } => (runtime::ObsKind::State, vec![dim as usize], 1),
-        }
-    }
-
-    /// The shape of a batch of `b` observations.
-    pub fn batch_shape(&self, b: i64) -> Vec<i64> {
-        match *self {
-            ObsShape::Pixels {
-                channels,
-                height,
-                width,
-            } => vec![b, channels, height, width],
-            ObsShape::State { dim } => vec![b, dim],
-        }
-    }
-}
+use crate::obs_shape::ObsShape;
 
 /// Everything that sizes and drives the agent.
 #[derive(Debug, Clone, Copy, PartialEq)]

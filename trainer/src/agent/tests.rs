@@ -3,6 +3,7 @@ use tch::{Device, Kind, Tensor};
 use super::*;
 use crate::config::{CriticKind, Precision};
 use crate::distributional::Support;
+use crate::obs_shape::ObsShape;
 
 fn spec(obs: ObsShape, critic: CriticKind) -> AgentSpec {
     AgentSpec {
@@ -72,7 +73,7 @@ fn init_is_orthogonal_with_the_right_gains_and_zero_biases() {
     crate::test_threads();
     tch::manual_seed(2);
     let pix = ObsShape::Pixels {
-        channels: 9,
+        stack: 3,
         height: 84,
         width: 84,
     };
@@ -174,7 +175,7 @@ fn state_round_trip_gives_identical_next_updates() {
     crate::test_threads();
     tch::manual_seed(6);
     let pix = ObsShape::Pixels {
-        channels: 9,
+        stack: 3,
         height: 20,
         width: 20,
     };
@@ -227,7 +228,7 @@ fn bf16_and_channels_last_encoders_match_f32() {
     crate::test_threads();
     tch::manual_seed(7);
     let pix = ObsShape::Pixels {
-        channels: 9,
+        stack: 3,
         height: 84,
         width: 84,
     };
@@ -301,7 +302,7 @@ fn encoder_equals_drqv2_normalise_then_convolve() {
     crate::test_threads();
     tch::manual_seed(9);
     let pix = ObsShape::Pixels {
-        channels: 9,
+        stack: 3,
         height: 84,
         width: 84,
     };

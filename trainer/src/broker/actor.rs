@@ -280,7 +280,7 @@ pub fn run_actor(
     let shape = RunShape {
         run: joined.run.clone(),
         task: config.task.clone(),
-        layout: env.replay_layout(),
+        layout: env.obs_shape(),
         action_dim,
     };
     let mut spec = AgentSpec::from_config(&config, env.obs_shape(), action_dim);

@@ -3,14 +3,16 @@
 //! bytes. Decoding checks everything against the run before allocating, so a message of another
 //! run, task, shape or protocol version, or a torn one, is dropped with its reason.
 
+use crate::obs_shape::ObsShape;
 use serde::{Deserialize, Serialize};
 
 use super::error::WireError;
-use crate::replay::{Episode, ObsLayout};
+use crate::replay::Episode;
 
 /// Version of the episode and weights formats and of the key layout; actors and learner must
-/// speak the same one.
-pub const PROTOCOL_VERSION: u32 = 1;
+/// speak the same one. 2: the header's observation layout is [`ObsShape`]'s form
+/// (`{"Pixels": {…}}`; 1 wrote `{"kind": "pixels", …}`).
+pub const PROTOCOL_VERSION: u32 = 2;
 
 const EPISODE_MAGIC: &[u8; 8] = b"D3RQEPI\0";
 
@@ -30,7 +32,7 @@ pub struct RunShape {
     /// Task name.
     pub task: String,
     /// Observation layout.
-    pub layout: ObsLayout,
+    pub layout: ObsShape,
     /// Action dimension.
     pub action_dim: usize,
 }
@@ -57,7 +59,7 @@ pub struct EpisodeInfo {
 struct Header {
     run: String,
     task: String,
-    layout: ObsLayout,
+    layout: ObsShape,
     action_dim: usize,
     steps: usize,
     raw_bytes: usize,
@@ -79,10 +81,10 @@ fn read_f32s(bytes: &[u8]) -> Vec<f32> {
 }
 
 /// Bytes of one episode's arrays of `steps` steps, uncompressed.
-pub fn raw_len(layout: ObsLayout, action_dim: usize, steps: usize) -> usize {
+pub fn raw_len(layout: ObsShape, action_dim: usize, steps: usize) -> usize {
     let obs = match layout {
-        ObsLayout::Pixels { .. } => layout.frame_len(),
-        ObsLayout::State { dim } => 4 * dim,
+        ObsShape::Pixels { .. } => layout.frame_len(),
+        ObsShape::State { dim } => 4 * dim,
     };
     (steps + 1) * obs + steps * 4 * (action_dim + 2)
 }
@@ -92,8 +94,8 @@ pub fn encode_episode(shape: &RunShape, episode: &Episode, info: EpisodeInfo) ->
     let steps = episode.len();
     let mut raw = Vec::with_capacity(raw_len(shape.layout, shape.action_dim, steps));
     match shape.layout {
-        ObsLayout::Pixels { .. } => raw.extend_from_slice(&episode.frames),
-        ObsLayout::State { .. } => push_f32s(&mut raw, &episode.states),
+        ObsShape::Pixels { .. } => raw.extend_from_slice(&episode.frames),
+        ObsShape::State { .. } => push_f32s(&mut raw, &episode.states),
     }
     push_f32s(&mut raw, &episode.actions);
     push_f32s(&mut raw, &episode.rewards);
@@ -221,23 +223,23 @@ pub fn decode_episode(shape: &RunShape, bytes: &[u8]) -> Result<(Episode, Episod
     let a = shape.action_dim;
     let mut episode = Episode::new(layout, a);
     let (obs, rest) = match layout {
-        ObsLayout::Pixels { .. } => raw.split_at((steps + 1) * layout.frame_len()),
-        ObsLayout::State { dim } => raw.split_at((steps + 1) * 4 * dim),
+        ObsShape::Pixels { .. } => raw.split_at((steps + 1) * layout.frame_len()),
+        ObsShape::State { dim } => raw.split_at((steps + 1) * 4 * dim),
     };
     let (actions, rest) = rest.split_at(steps * a * 4);
     let (rewards, discounts) = rest.split_at(steps * 4);
     let (actions, rewards, discounts) =
         (read_f32s(actions), read_f32s(rewards), read_f32s(discounts));
     let states = match layout {
-        ObsLayout::State { .. } => read_f32s(obs),
-        ObsLayout::Pixels { .. } => Vec::new(),
+        ObsShape::State { .. } => read_f32s(obs),
+        ObsShape::Pixels { .. } => Vec::new(),
     };
     let obs_at = |i: usize| match layout {
-        ObsLayout::Pixels { .. } => {
+        ObsShape::Pixels { .. } => {
             let n = layout.frame_len();
             crate::replay::ObsRef::Frame(&obs[i * n..(i + 1) * n])
         }
-        ObsLayout::State { dim } => crate::replay::ObsRef::State(&states[i * dim..(i + 1) * dim]),
+        ObsShape::State { dim } => crate::replay::ObsRef::State(&states[i * dim..(i + 1) * dim]),
     };
     let shape_err = |e: crate::replay::EpisodeShapeError| WireError::Corrupt(e.to_string());
     episode.start(obs_at(0)).map_err(shape_err)?;
@@ -263,7 +265,7 @@ mod tests {
         RunShape {
             run: "cartpole_balance/20261216_000000_s1".into(),
             task: "cartpole_balance".into(),
-            layout: ObsLayout::Pixels {
+            layout: ObsShape::Pixels {
                 stack: 3,
                 height: 8,
                 width: 8,
@@ -315,7 +317,7 @@ mod tests {
         assert_eq!(back.observations(), 6);
 
         let state = RunShape {
-            layout: ObsLayout::State { dim: 3 },
+            layout: ObsShape::State { dim: 3 },
             ..shape
         };
         let mut s = Episode::new(state.layout, 2);
@@ -385,7 +387,7 @@ mod tests {
         let shape = pixel_shape();
         let header = serde_json::json!({
             "run": shape.run, "task": shape.task,
-            "layout": {"kind": "pixels", "stack": 3, "height": 8, "width": 8},
+            "layout": {"Pixels": {"stack": 3, "height": 8, "width": 8}},
             "action_dim": 2, "steps": 1usize << 40, "raw_bytes": 1usize << 50, "crc32": 0,
             "info": info(),
         });

@@ -65,7 +65,7 @@ fn record(config: &Config, n: usize) -> Result<(RunShape, Vec<Episode>)> {
     let shape = RunShape {
         run: format!("bench/{}_{}", config.task, std::process::id()),
         task: config.task.clone(),
-        layout: env.replay_layout(),
+        layout: env.obs_shape(),
         action_dim: env.action_dim(),
     };
     let mut rng = Rng::new(1);

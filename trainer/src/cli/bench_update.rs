@@ -9,15 +9,16 @@ use std::io::{BufRead, BufReader, Write};
 use std::path::PathBuf;
 use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::time::Instant;
+use trainer::obs_shape::ObsShape;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use tch::{Device, Kind, Tensor};
 
-use trainer::agent::{Agent, AgentSpec, Batch, ObsShape};
+use trainer::agent::{Agent, AgentSpec, Batch};
 use trainer::config::{Config, ObsMode, Precision, UserLayers};
 use trainer::device;
-use trainer::replay::{Episode, ObsLayout, ObsRef, Replay};
+use trainer::replay::{Episode, ObsRef, Replay};
 use trainer::rng::Rng;
 
 /// Options of the benchmark.
@@ -255,14 +256,7 @@ fn time_sampling(
     args: &BenchArgs,
     device: Device,
 ) -> Result<Vec<f64>> {
-    let layout = match obs {
-        ObsShape::Pixels { height, width, .. } => ObsLayout::Pixels {
-            stack: config.frame_stack,
-            height: height as usize,
-            width: width as usize,
-        },
-        ObsShape::State { dim } => ObsLayout::State { dim: dim as usize },
-    };
+    let layout = obs;
     let mut replay = Replay::new(
         layout,
         action_dim,
@@ -279,8 +273,8 @@ fn time_sampling(
             let frame: Vec<u8> = (0..len).map(|_| rng.below(256) as u8).collect();
             let state: Vec<f32> = (0..len).map(|_| rng.normal() as f32).collect();
             let obs = match layout {
-                ObsLayout::Pixels { .. } => ObsRef::Frame(&frame),
-                ObsLayout::State { .. } => ObsRef::State(&state),
+                ObsShape::Pixels { .. } => ObsRef::Frame(&frame),
+                ObsShape::State { .. } => ObsRef::State(&state),
             };
             if k == 0 {
                 episode.start(obs)?;
@@ -328,7 +322,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let action_dim = 1usize;
     let obs = match config.obs {
         ObsMode::Pixels => ObsShape::Pixels {
-            channels: 9,
+            stack: 3,
             height: 84,
             width: 84,
         },

@@ -15,13 +15,14 @@
 
 use std::path::PathBuf;
 use std::time::Instant;
+use trainer::obs_shape::ObsShape;
 
 use anyhow::{ensure, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use tch::{Device, Kind, Tensor};
 
-use trainer::agent::{Agent, AgentSpec, Batch, ObsShape, UpdateValues};
+use trainer::agent::{Agent, AgentSpec, Batch, UpdateValues};
 use trainer::config::{Config, UserLayers};
 use trainer::device;
 use trainer::env::make_env;
@@ -147,7 +148,7 @@ fn mean_abs_diff(x: &Tensor, y: &Tensor) -> Result<f64> {
 /// environment's observation shape and action size.
 fn collect(config: &Config, episodes: usize, seed: u64) -> Result<(Replay, ObsShape, usize)> {
     let mut env = make_env(config, false).context("building the pixel environment")?;
-    let layout = env.replay_layout();
+    let layout = env.obs_shape();
     let action_dim = env.action_dim();
     let mut replay = Replay::new(
         layout,

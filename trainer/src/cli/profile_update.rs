@@ -6,12 +6,13 @@
 
 use std::path::PathBuf;
 use std::time::Instant;
+use trainer::obs_shape::ObsShape;
 
 use anyhow::{Context, Result};
 use clap::Args;
 use tch::{Device, Kind, Tensor};
 
-use trainer::agent::{Agent, AgentSpec, ObsShape, UPDATE_PHASES};
+use trainer::agent::{Agent, AgentSpec, UPDATE_PHASES};
 use trainer::config::{Config, UserLayers};
 use trainer::device;
 use trainer::nets::layers::to_channels_last;
@@ -123,14 +124,10 @@ fn phases(spec: AgentSpec, args: &ProfileArgs, device: Device) -> Result<Vec<Row
 
 /// Each encoder conv and the critic trunk alone, at the update's shapes and compute kind.
 fn layers(spec: AgentSpec, args: &ProfileArgs, device: Device) -> Vec<Row> {
-    let ObsShape::Pixels {
-        channels,
-        height,
-        width,
-    } = spec.obs
-    else {
+    let ObsShape::Pixels { height, width, .. } = spec.obs else {
         return Vec::new();
     };
+    let channels = spec.obs.dims()[0] as i64;
     let b = args.batch as i64;
     let kind = spec.precision.kind();
     let layout = |t: Tensor| {
@@ -141,7 +138,7 @@ fn layers(spec: AgentSpec, args: &ProfileArgs, device: Device) -> Vec<Row> {
         }
     };
     let mut rows = Vec::new();
-    let (mut c_in, mut side) = (channels, height.min(width));
+    let (mut c_in, mut side) = (channels, height.min(width) as i64);
     for (i, stride) in [2i64, 1, 1, 1].into_iter().enumerate() {
         let out = (side - 3) / stride + 1;
         let c_out = 32;
@@ -258,7 +255,7 @@ pub fn run(args: ProfileArgs) -> Result<()> {
     device::set_threads(args.threads);
     let device = device::select_device(config.device)?;
     let obs = ObsShape::Pixels {
-        channels: 9,
+        stack: 3,
         height: 84,
         width: 84,
     };

@@ -3,6 +3,7 @@
 //! stored in the replay) and `StateEnv` (flat f32 vector, optionally rendered for GIFs); for
 //! distributed actors, the same pixel env in a child process (`process.rs`).
 
+use crate::obs_shape::ObsShape;
 use std::path::PathBuf;
 
 mod process;
@@ -10,9 +11,9 @@ pub use process::{ProcessPixelAgentEnv, ENV_WORKER_SUBCOMMAND};
 
 use mujoco::{Camera, RenderOptions, Renderer};
 
-use crate::agent::{HostObs, ObsShape};
+use crate::agent::HostObs;
 use crate::config::{Config, ObsMode};
-use crate::replay::{ObsLayout, ObsRef};
+use crate::replay::ObsRef;
 
 /// What one agent step gave.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -68,10 +69,8 @@ pub trait AgentEnv {
     fn picture(&mut self) -> Result<Option<Picture<'_>>, EnvError>;
     /// Action dimension.
     fn action_dim(&self) -> usize;
-    /// Observation shape for the networks.
+    /// What one observation is (the networks' input; the replay stores its newest frame).
     fn obs_shape(&self) -> ObsShape;
-    /// Observation layout for the replay.
-    fn replay_layout(&self) -> ObsLayout;
 }
 
 /// dmc's pixel environment.
@@ -116,17 +115,8 @@ impl AgentEnv for PixelAgentEnv {
     }
 
     fn obs_shape(&self) -> ObsShape {
-        let [c, h, w] = self.env.observation_shape();
-        ObsShape::Pixels {
-            channels: c as i64,
-            height: h as i64,
-            width: w as i64,
-        }
-    }
-
-    fn replay_layout(&self) -> ObsLayout {
         let [_, h, w] = self.env.observation_shape();
-        ObsLayout::Pixels {
+        ObsShape::Pixels {
             stack: self.env.options().frame_stack,
             height: h,
             width: w,
@@ -188,12 +178,6 @@ impl AgentEnv for StateAgentEnv {
 
     fn obs_shape(&self) -> ObsShape {
         ObsShape::State {
-            dim: self.env.observation_len() as i64,
-        }
-    }
-
-    fn replay_layout(&self) -> ObsLayout {
-        ObsLayout::State {
             dim: self.env.observation_len(),
         }
     }
@@ -210,6 +194,24 @@ fn pixel_options(config: &Config) -> dmc::PixelOptions {
         frame_stack: config.frame_stack,
         action_repeat: config.action_repeat,
         ..Default::default()
+    }
+}
+
+/// The observation a run of `config` takes on `env`'s task, known without a renderer (what
+/// export builds a policy for).
+pub fn obs_shape_of(config: &Config, env: &dmc::Env) -> ObsShape {
+    match config.obs {
+        ObsMode::Pixels => {
+            let side = pixel_options(config).size as usize;
+            ObsShape::Pixels {
+                stack: config.frame_stack,
+                height: side,
+                width: side,
+            }
+        }
+        ObsMode::State => ObsShape::State {
+            dim: env.observation_spec().len,
+        },
     }
 }
 

@@ -5,11 +5,12 @@
 //! top-level README, "More workers"), so actor *threads* share one renderer. Each child has its
 //! own; the actor thread keeps the policy and sends only actions and receives observations.
 
+use crate::obs_shape::ObsShape;
 use std::process::Command;
 
-use crate::agent::{HostObs, ObsShape};
+use crate::agent::HostObs;
 use crate::config::Config;
-use crate::replay::{ObsLayout, ObsRef};
+use crate::replay::ObsRef;
 
 use super::{pixel_options, xml_dir, AgentEnv, EnvError, EnvStep, Picture};
 
@@ -129,14 +130,6 @@ impl AgentEnv for ProcessPixelAgentEnv {
 
     fn obs_shape(&self) -> ObsShape {
         ObsShape::Pixels {
-            channels: (3 * self.stack) as i64,
-            height: self.size as i64,
-            width: self.size as i64,
-        }
-    }
-
-    fn replay_layout(&self) -> ObsLayout {
-        ObsLayout::Pixels {
             stack: self.stack,
             height: self.size,
             width: self.size,

@@ -8,9 +8,9 @@ use runtime::contract::{self, PolicyMetadata};
 use tch::{Device, Tensor};
 
 use super::error::ExportError;
-use crate::agent::{AgentSpec, ObsShape, Policy};
+use crate::agent::{AgentSpec, Policy};
 use crate::checkpoint::{self, Checkpoint, CHECKPOINT_FILE};
-use crate::config::{Config, ObsMode, Precision};
+use crate::config::{Config, Precision};
 use crate::csv_log::CsvLog;
 use crate::run_dir::EVAL_CSV;
 
@@ -85,19 +85,7 @@ pub fn load_source(
     let def = dmc::suite::get(&config.task)?;
     let env = dmc::Env::new(def, &crate::env::xml_dir())?;
     let bounds = env.action_spec();
-    let obs = match config.obs {
-        ObsMode::Pixels => {
-            let side = dmc::PixelOptions::default().size as i64;
-            ObsShape::Pixels {
-                channels: (contract::CHANNELS_PER_FRAME * config.frame_stack) as i64,
-                height: side,
-                width: side,
-            }
-        }
-        ObsMode::State => ObsShape::State {
-            dim: env.observation_spec().len as i64,
-        },
-    };
+    let obs = crate::env::obs_shape_of(&config, &env);
     let mut spec = AgentSpec::from_config(&config, obs, bounds.len());
     // The exported graph is f32 whatever the training precision (bf16 compute keeps f32
     // master weights, which are what the checkpoint holds).

@@ -8,7 +8,7 @@ use tract_onnx::pb::tensor_proto::DataType;
 use super::error::ExportError;
 use super::graph::GraphBuilder;
 use super::layers::{conv_relu, flatten, layer_norm, linear, normalize_pixels, relu, tanh, Value};
-use crate::agent::{ObsShape, Policy};
+use crate::agent::Policy;
 use crate::nets::{Actor, Encoder};
 use runtime::onnx_proto::value_info;
 
@@ -89,15 +89,7 @@ fn act(g: &mut GraphBuilder, h: &Value, actor: &Actor) -> Result<Value, ExportEr
 /// The metadata describes the observations and actions this network was built for.
 fn check_against_network(policy: &Policy, meta: &PolicyMetadata) -> Result<(), ExportError> {
     let spec = policy.spec();
-    let (kind, shape) = match spec.obs {
-        ObsShape::Pixels {
-            channels,
-            height,
-            width,
-        } => (ObsKind::Pixels, vec![channels, height, width]),
-        ObsShape::State { dim } => (ObsKind::State, vec![dim]),
-    };
-    let shape: Vec<usize> = shape.iter().map(|&d| d as usize).collect();
+    let (kind, shape, _) = spec.obs.contract_form();
     if meta.obs_kind != kind || meta.obs_shape != shape {
         return Err(ExportError::MetadataMismatch(format!(
             "the metadata says {} observations of shape {:?}, the network takes {kind} {shape:?}",

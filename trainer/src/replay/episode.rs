@@ -1,13 +1,13 @@
 //! One episode as an actor records it, committed to the replay whole when it ends (as DrQ-v2's
 //! replay storage does), so that concurrent actors never interleave their steps.
 
-use super::ObsLayout;
+use crate::obs_shape::ObsShape;
 
 /// The steps of one episode: `len() + 1` observations (the reset one first) and, for each step,
 /// the action taken, the reward and the discount that followed.
 #[derive(Debug, Clone)]
 pub struct Episode {
-    layout: ObsLayout,
+    layout: ObsShape,
     action_dim: usize,
     /// Newest frame (pixels, `u8[3·H·W]`) per observation.
     pub(crate) frames: Vec<u8>,
@@ -31,7 +31,7 @@ pub struct EpisodeShapeError {
 
 impl Episode {
     /// An empty episode for observations of `layout` and actions of `action_dim`.
-    pub fn new(layout: ObsLayout, action_dim: usize) -> Self {
+    pub fn new(layout: ObsShape, action_dim: usize) -> Self {
         Self {
             layout,
             action_dim,
@@ -91,7 +91,7 @@ impl Episode {
 
     fn push_observation(&mut self, obs: ObsRef<'_>) -> Result<(), EpisodeShapeError> {
         match (self.layout, obs) {
-            (ObsLayout::Pixels { .. }, ObsRef::Frame(frame)) => {
+            (ObsShape::Pixels { .. }, ObsRef::Frame(frame)) => {
                 let expected = self.layout.frame_len();
                 if frame.len() != expected {
                     return Err(EpisodeShapeError {
@@ -102,7 +102,7 @@ impl Episode {
                 }
                 self.frames.extend_from_slice(frame);
             }
-            (ObsLayout::State { dim }, ObsRef::State(state)) => {
+            (ObsShape::State { dim }, ObsRef::State(state)) => {
                 if state.len() != dim {
                     return Err(EpisodeShapeError {
                         what: "state",
@@ -112,14 +112,14 @@ impl Episode {
                 }
                 self.states.extend_from_slice(state);
             }
-            (ObsLayout::Pixels { .. }, ObsRef::State(s)) => {
+            (ObsShape::Pixels { .. }, ObsRef::State(s)) => {
                 return Err(EpisodeShapeError {
                     what: "state observation for a pixel replay",
                     got: s.len(),
                     expected: 0,
                 })
             }
-            (ObsLayout::State { dim }, ObsRef::Frame(f)) => {
+            (ObsShape::State { dim }, ObsRef::Frame(f)) => {
                 return Err(EpisodeShapeError {
                     what: "frame for a state replay",
                     got: f.len(),

@@ -16,55 +16,7 @@ pub use persist::REPLAY_FILE;
 pub use prefetch::{PrefetchError, Prefetcher, Prepared};
 pub use sample::{BatchObs, HostBatch, SampleError};
 
-/// How observations are laid out (serialised as `{"kind": "pixels", "stack": …}` on the
-/// broker's wire).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case")]
-pub enum ObsLayout {
-    /// Stacks of `stack` RGB frames of `height × width`, oldest first.
-    Pixels {
-        /// Frames per stack.
-        stack: usize,
-        /// Frame height.
-        height: usize,
-        /// Frame width.
-        width: usize,
-    },
-    /// State vectors of `dim` values.
-    State {
-        /// Vector length.
-        dim: usize,
-    },
-}
-
-/// Channels of one stored frame (RGB).
-pub const FRAME_CHANNELS: usize = 3;
-
-impl ObsLayout {
-    /// Values of one stored observation (one frame, or one state vector).
-    pub fn frame_len(&self) -> usize {
-        match *self {
-            ObsLayout::Pixels { height, width, .. } => FRAME_CHANNELS * height * width,
-            ObsLayout::State { dim } => dim,
-        }
-    }
-
-    /// Values of one agent observation (a whole stack, or one state vector).
-    pub fn obs_len(&self) -> usize {
-        match *self {
-            ObsLayout::Pixels { stack, .. } => stack * self.frame_len(),
-            ObsLayout::State { dim } => dim,
-        }
-    }
-
-    /// Observations before the current one that its stack needs.
-    fn history(&self) -> usize {
-        match *self {
-            ObsLayout::Pixels { stack, .. } => stack.saturating_sub(1),
-            ObsLayout::State { .. } => 0,
-        }
-    }
-}
+use crate::obs_shape::{ObsShape, FRAME_CHANNELS};
 
 /// Marks a slot that was never written.
 const EMPTY: u64 = u64::MAX;
@@ -72,7 +24,7 @@ const EMPTY: u64 = u64::MAX;
 /// The replay storage.
 #[derive(Debug)]
 pub struct Replay {
-    layout: ObsLayout,
+    layout: ObsShape,
     action_dim: usize,
     capacity: usize,
     nstep: usize,
@@ -120,15 +72,15 @@ impl Replay {
     /// An empty replay of `capacity` slots. Memory is reserved lazily by the OS (the zeroed
     /// allocation is only committed as slots are written), so `bytes()` is the ceiling.
     pub fn new(
-        layout: ObsLayout,
+        layout: ObsShape,
         action_dim: usize,
         capacity: usize,
         nstep: usize,
         discount: f32,
     ) -> Self {
         let (frames, states) = match layout {
-            ObsLayout::Pixels { .. } => (vec![0u8; capacity * layout.frame_len()], Vec::new()),
-            ObsLayout::State { dim } => (Vec::new(), vec![0f32; capacity * dim]),
+            ObsShape::Pixels { .. } => (vec![0u8; capacity * layout.frame_len()], Vec::new()),
+            ObsShape::State { dim } => (Vec::new(), vec![0f32; capacity * dim]),
         };
         Self {
             layout,
@@ -151,10 +103,10 @@ impl Replay {
     }
 
     /// Bytes of one slot: one frame (or state) plus action, reward, discount and bookkeeping.
-    pub fn bytes_per_slot(layout: ObsLayout, action_dim: usize) -> usize {
+    pub fn bytes_per_slot(layout: ObsShape, action_dim: usize) -> usize {
         let obs = match layout {
-            ObsLayout::Pixels { .. } => layout.frame_len(),
-            ObsLayout::State { dim } => 4 * dim,
+            ObsShape::Pixels { .. } => layout.frame_len(),
+            ObsShape::State { dim } => 4 * dim,
         };
         obs + 4 * action_dim + 4 + 4 + 8 + 4
     }
@@ -165,7 +117,7 @@ impl Replay {
     }
 
     /// Observation layout.
-    pub fn layout(&self) -> ObsLayout {
+    pub fn layout(&self) -> ObsShape {
         self.layout
     }
 
@@ -218,8 +170,8 @@ impl Replay {
         }
         let per = self.layout.frame_len();
         let stored = match self.layout {
-            ObsLayout::Pixels { .. } => episode.frames.len(),
-            ObsLayout::State { .. } => episode.states.len(),
+            ObsShape::Pixels { .. } => episode.frames.len(),
+            ObsShape::State { .. } => episode.states.len(),
         };
         if stored != n_obs * per {
             return Err(ReplayError::Layout {
@@ -232,9 +184,9 @@ impl Replay {
         for k in 0..n_obs {
             let slot = self.head;
             match self.layout {
-                ObsLayout::Pixels { .. } => self.frames[slot * per..(slot + 1) * per]
+                ObsShape::Pixels { .. } => self.frames[slot * per..(slot + 1) * per]
                     .copy_from_slice(&episode.frames[k * per..(k + 1) * per]),
-                ObsLayout::State { .. } => self.states[slot * per..(slot + 1) * per]
+                ObsShape::State { .. } => self.states[slot * per..(slot + 1) * per]
                     .copy_from_slice(&episode.states[k * per..(k + 1) * per]),
             }
             let dst = &mut self.actions[slot * a..(slot + 1) * a];

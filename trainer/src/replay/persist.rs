@@ -7,28 +7,17 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::{ObsLayout, Replay};
+use super::Replay;
 use crate::container::{self, ContainerError, PayloadReader, REPLAY};
 use crate::fsio::WriteError;
+use crate::obs_shape::ObsShape;
 
 /// File name of the saved replay inside a run directory.
 pub const REPLAY_FILE: &str = "replay.d3rq";
 
 #[derive(Debug, Serialize, Deserialize)]
-enum LayoutMeta {
-    Pixels {
-        stack: usize,
-        height: usize,
-        width: usize,
-    },
-    State {
-        dim: usize,
-    },
-}
-
-#[derive(Debug, Serialize, Deserialize)]
 struct Meta {
-    layout: LayoutMeta,
+    layout: ObsShape,
     action_dim: usize,
     capacity: usize,
     nstep: usize,
@@ -75,20 +64,8 @@ impl Replay {
     /// so, as files were written before `Meta::stored` existed.
     fn write_file(&self, path: &Path, stored: Option<usize>) -> Result<(), WriteError> {
         let n = stored.unwrap_or(self.capacity);
-        let layout = match self.layout {
-            ObsLayout::Pixels {
-                stack,
-                height,
-                width,
-            } => LayoutMeta::Pixels {
-                stack,
-                height,
-                width,
-            },
-            ObsLayout::State { dim } => LayoutMeta::State { dim },
-        };
         let meta = Meta {
-            layout,
+            layout: self.layout,
             action_dim: self.action_dim,
             capacity: self.capacity,
             nstep: self.nstep,
@@ -130,7 +107,7 @@ impl Replay {
     /// says).
     pub fn load(
         path: &Path,
-        layout: ObsLayout,
+        layout: ObsShape,
         action_dim: usize,
         capacity: usize,
     ) -> Result<Replay, ContainerError> {
@@ -145,18 +122,7 @@ impl Replay {
         r.read_exact(&mut meta)?;
         let meta: Meta =
             serde_json::from_slice(&meta).map_err(|e| r.payload_error(format!("metadata: {e}")))?;
-        let saved_layout = match meta.layout {
-            LayoutMeta::Pixels {
-                stack,
-                height,
-                width,
-            } => ObsLayout::Pixels {
-                stack,
-                height,
-                width,
-            },
-            LayoutMeta::State { dim } => ObsLayout::State { dim },
-        };
+        let saved_layout = meta.layout;
         if saved_layout != layout || meta.action_dim != action_dim {
             return Err(r.payload_error(format!(
                 "saved for observations {saved_layout:?} and {} actions, this run has {layout:?} and {action_dim}",
@@ -218,16 +184,16 @@ impl Replay {
     /// u8 frame values per slot (0 for state replays).
     fn frame_values(&self) -> usize {
         match self.layout {
-            ObsLayout::Pixels { .. } => self.layout.frame_len(),
-            ObsLayout::State { .. } => 0,
+            ObsShape::Pixels { .. } => self.layout.frame_len(),
+            ObsShape::State { .. } => 0,
         }
     }
 
     /// f32 state values per slot (0 for pixel replays).
     fn state_values(&self) -> usize {
         match self.layout {
-            ObsLayout::State { dim } => dim,
-            ObsLayout::Pixels { .. } => 0,
+            ObsShape::State { dim } => dim,
+            ObsShape::Pixels { .. } => 0,
         }
     }
 }

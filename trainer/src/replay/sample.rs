@@ -1,8 +1,9 @@
 //! Drawing a batch: uniform over valid transitions, stacks rebuilt from single frames, n-step
 //! return and discount summed as DrQ-v2 sums them, and the random shift applied on the way.
 
-use super::{ObsLayout, Replay, FRAME_CHANNELS};
+use super::{Replay, FRAME_CHANNELS};
 use crate::augment::{shift_into, Shift, SHIFTS};
+use crate::obs_shape::ObsShape;
 use crate::rng::Rng;
 
 /// Observations of a batch, row-major `[B, ...]`.
@@ -20,7 +21,7 @@ pub struct HostBatch {
     /// Number of transitions.
     pub size: usize,
     /// Observation layout.
-    pub layout: ObsLayout,
+    pub layout: ObsShape,
     /// Action dimension.
     pub action_dim: usize,
     /// x_t (augmented when pixels).
@@ -78,7 +79,7 @@ impl Replay {
     /// Writes the observation at `slot` into `dst` (`obs_len` values), the stack shifted by
     /// `shift` (pixels) or the state copied.
     fn write_obs_u8(&self, slot: usize, shift: Shift, dst: &mut [u8]) {
-        if let ObsLayout::Pixels {
+        if let ObsShape::Pixels {
             stack,
             height,
             width,
@@ -138,7 +139,7 @@ impl Replay {
             starts.push((slot, self.offset(slot, self.nstep as isize)));
         }
         let (obs, next_obs) = match self.layout {
-            ObsLayout::Pixels { .. } => {
+            ObsShape::Pixels { .. } => {
                 let mut o = vec![0u8; size * obs_len];
                 let mut n = vec![0u8; size * obs_len];
                 let draw_shift = |rng: &mut Rng| {
@@ -159,7 +160,7 @@ impl Replay {
                 }
                 (BatchObs::Pixels(o), BatchObs::Pixels(n))
             }
-            ObsLayout::State { .. } => {
+            ObsShape::State { .. } => {
                 let mut o = vec![0f32; size * obs_len];
                 let mut n = vec![0f32; size * obs_len];
                 for (b, &(slot, next)) in starts.iter().enumerate() {

@@ -6,7 +6,7 @@ use crate::rng::Rng;
 
 const H: usize = 4;
 const W: usize = 5;
-const PIX: ObsLayout = ObsLayout::Pixels {
+const PIX: ObsShape = ObsShape::Pixels {
     stack: 3,
     height: H,
     width: W,
@@ -237,7 +237,7 @@ fn augmented_stacks_are_shifted_crops() {
 
 #[test]
 fn state_replay_and_shape_errors() {
-    let layout = ObsLayout::State { dim: 3 };
+    let layout = ObsShape::State { dim: 3 };
     let mut replay = Replay::new(layout, 1, 16, 1, 0.5);
     let mut ep = Episode::new(layout, 1);
     ep.start(ObsRef::State(&[0.0, 0.0, 0.0])).unwrap();
@@ -266,7 +266,7 @@ fn state_replay_and_shape_errors() {
 
 #[test]
 fn memory_is_about_one_frame_per_transition() {
-    let layout = ObsLayout::Pixels {
+    let layout = ObsShape::Pixels {
         stack: 3,
         height: 84,
         width: 84,

@@ -86,7 +86,7 @@ fn actor_loop(
     let mut version = u64::MAX;
     let mut rng = setup.rng;
     let action_dim = env.action_dim();
-    let mut episode = Episode::new(env.replay_layout(), action_dim);
+    let mut episode = Episode::new(env.obs_shape(), action_dim);
     env.reset(Some(setup.first_seed))?;
     episode.start(env.replay_obs())?;
     let (mut ret, mut started) = (0.0f64, Instant::now());

@@ -2,7 +2,8 @@
 //! part this run fills, and the check that the fill fits in the memory the machine has.
 
 use crate::config::Config;
-use crate::replay::{ObsLayout, Replay};
+use crate::obs_shape::ObsShape;
+use crate::replay::Replay;
 use crate::train::error::TrainError;
 
 /// The replay's memory: bytes per slot, capacity, and the slots this run fills.
@@ -15,7 +16,7 @@ pub struct ReplayBudget {
 
 impl ReplayBudget {
     /// The budget of `config`'s replay for observations of `layout`.
-    pub fn new(config: &Config, layout: ObsLayout, action_dim: usize) -> Self {
+    pub fn new(config: &Config, layout: ObsShape, action_dim: usize) -> Self {
         // A run never stores more transitions than it takes steps (plus an episode's slack).
         let fill = (config.replay_capacity as u64).min(config.train_steps() + 1000);
         ReplayBudget {
@@ -82,7 +83,7 @@ mod tests {
         config.replay_capacity = capacity;
         config.train_frames = frames;
         config.action_repeat = 2;
-        let layout = ObsLayout::Pixels {
+        let layout = ObsShape::Pixels {
             stack: 3,
             height: 84,
             width: 84,

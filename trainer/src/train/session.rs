@@ -1,6 +1,7 @@
 //! What a run holds whatever its actor layout: the run directory and its logs, the agent, the
 //! replay, counters and RNG states, checkpointing, evaluation and the progress bar.
 
+use crate::obs_shape::ObsShape;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, RwLock};
 use std::time::Instant;
@@ -14,7 +15,7 @@ use crate::config::{Config, ObsMode};
 use crate::csv_log::Row;
 use crate::device;
 use crate::env::AgentEnv;
-use crate::replay::{ObsLayout, Prefetcher, Replay, REPLAY_FILE};
+use crate::replay::{Prefetcher, Replay, REPLAY_FILE};
 use crate::rng::Rng;
 use crate::run_dir::{self, Versions};
 use crate::schedule::Schedule;
@@ -34,7 +35,7 @@ pub struct Session {
     agent: Agent,
     /// Shared with the sampler thread and the actors.
     replay: Arc<RwLock<Replay>>,
-    layout: ObsLayout,
+    layout: ObsShape,
     schedule: Schedule,
     progress: Progress,
     logs: RunLogs,
@@ -114,7 +115,7 @@ impl Session {
         let spec = AgentSpec::from_config(&config, probe.obs_shape(), probe.action_dim());
         tch::manual_seed(config.seed as i64);
         let mut agent = Agent::new(spec, device);
-        let layout = probe.replay_layout();
+        let layout = probe.obs_shape();
         let budget = ReplayBudget::new(&config, layout, probe.action_dim());
 
         let (dir, restored) = match resume {
@@ -260,7 +261,7 @@ impl Session {
     }
 
     /// The replay's layout.
-    pub fn layout(&self) -> ObsLayout {
+    pub fn layout(&self) -> ObsShape {
         self.layout
     }
 
@@ -492,7 +493,7 @@ fn restore(
     dir: &Path,
     config: &Config,
     agent: &mut Agent,
-    layout: ObsLayout,
+    layout: ObsShape,
     action_dim: usize,
 ) -> Result<Restored, TrainError> {
     let path = dir.join(CHECKPOINT_FILE);
