@@ -11,6 +11,8 @@
 //! Padding is applied beforehand by the program (a padded copy), so the kernel has no
 //! bounds checks.
 
+use std::ops::Range;
+
 use super::{Activation, Isa};
 
 /// Shape of one convolution (padding already applied to the input).
@@ -129,6 +131,17 @@ impl PackedConv {
 
     /// Runs on a given path (which must be available: checked, falling back to portable).
     pub fn run_on(&self, isa: Isa, input: &[f32], out: &mut [f32]) {
+        self.run_rows(isa, input, out, 0..self.geom.out_hw.0);
+    }
+
+    /// Floats of output one output row takes.
+    pub fn row_len(&self) -> usize {
+        self.geom.out_hw.1 * self.geom.cout_pad
+    }
+
+    /// Computes output rows `rows` only, into `out`, which holds just those rows (`rows.len()
+    /// · row_len()` floats): what one thread of a team computes.
+    pub fn run_rows(&self, isa: Isa, input: &[f32], out: &mut [f32], rows: Range<usize>) {
         let g = &self.geom;
         let last_pixel = (g.out_hw.0 - 1) * g.stride.0 * g.in_strides.1
             + (g.out_hw.1 - 1) * g.stride.1 * g.in_strides.2;
@@ -137,36 +150,45 @@ impl PackedConv {
             input.len() > last_pixel + max_tap,
             "conv input too short for its geometry"
         );
-        assert!(out.len() >= g.out_len(), "conv output too short");
+        assert!(rows.end <= g.out_hw.0, "conv rows beyond the output");
+        assert!(
+            out.len() >= rows.len() * self.row_len(),
+            "conv output too short"
+        );
         #[cfg(target_arch = "x86_64")]
         match isa {
             Isa::Avx512 if isa.available() => {
                 // SAFETY: AVX-512F is present (checked), and the asserts above bound every
-                // input read (pixel offsets + tap offsets) and output write (out_len).
-                unsafe { avx512::run(self, input, out) };
+                // input read (pixel offsets + tap offsets) and output write (the rows asked).
+                unsafe { avx512::run(self, input, out, rows) };
                 return;
             }
             Isa::Avx2 if isa.available() => {
                 // SAFETY: AVX2 and FMA are present (checked); reads and writes are bounded
                 // by the asserts above, as for AVX-512.
-                unsafe { avx2::run(self, input, out) };
+                unsafe { avx2::run(self, input, out, rows) };
                 return;
             }
             _ => {}
         }
         let _ = isa;
-        self.run_portable(input, out);
+        self.portable_rows(input, out, rows);
     }
 
     /// The portable path (and the reference the AVX-512 path is tested against).
     pub fn run_portable(&self, input: &[f32], out: &mut [f32]) {
+        self.portable_rows(input, out, 0..self.geom.out_hw.0);
+    }
+
+    fn portable_rows(&self, input: &[f32], out: &mut [f32], rows: Range<usize>) {
         let g = &self.geom;
         let (_, ys, xs) = g.in_strides;
         let cp = g.cout_pad;
-        for oy in 0..g.out_hw.0 {
+        let first = rows.start;
+        for oy in rows {
             for ox in 0..g.out_hw.1 {
                 let base = oy * g.stride.0 * ys + ox * g.stride.1 * xs;
-                let acc = &mut out[(oy * g.out_hw.1 + ox) * cp..][..cp];
+                let acc = &mut out[((oy - first) * g.out_hw.1 + ox) * cp..][..cp];
                 acc.copy_from_slice(&self.bias);
                 for (t, &off) in self.taps.iter().enumerate() {
                     let x = input[base + off as usize];
@@ -225,6 +247,7 @@ mod avx512 {
     //! with a run-time distance.
     use super::{block_for, Activation, Block, PackedConv};
     use std::arch::x86_64::*;
+    use std::ops::Range;
 
     /// Pixel-block sizes tried for a chunk of `cb` vectors, largest first.
     fn blocks(cb: usize) -> &'static [usize] {
@@ -236,11 +259,16 @@ mod avx512 {
     }
 
     #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn run(conv: &PackedConv, input: &[f32], out: &mut [f32]) {
+    pub(super) unsafe fn run(
+        conv: &PackedConv,
+        input: &[f32],
+        out: &mut [f32],
+        rows: Range<usize>,
+    ) {
         let g = &conv.geom;
         let (_, ys, xs) = g.in_strides;
         let vecs = g.cout_pad / 16;
-        let (oh, ow) = g.out_hw;
+        let ow = g.out_hw.1;
         let pix_stride = g.stride.1 * xs;
         let mut c0 = 0;
         while c0 < vecs {
@@ -250,7 +278,7 @@ mod avx512 {
                 _ => 1,
             };
             let p = block_for(ow, blocks(cb));
-            for oy in 0..oh {
+            for oy in rows.clone() {
                 let mut x0 = 0;
                 while x0 < ow {
                     // Overlap the last block with the previous one rather than run a
@@ -265,7 +293,9 @@ mod avx512 {
                         w: conv.weights.as_ptr().add(c0 * 16),
                         w_stride: g.cout_pad,
                         bias: conv.bias.as_ptr().add(c0 * 16),
-                        out: out.as_mut_ptr().add((oy * ow + xs0) * g.cout_pad + c0 * 16),
+                        out: out
+                            .as_mut_ptr()
+                            .add(((oy - rows.start) * ow + xs0) * g.cout_pad + c0 * 16),
                         out_stride: g.cout_pad,
                         relu: conv.act == Activation::Relu,
                     };
@@ -276,7 +306,7 @@ mod avx512 {
             c0 += cb;
         }
         if !matches!(conv.act, Activation::None | Activation::Relu) {
-            for px in 0..oh * ow {
+            for px in 0..rows.len() * ow {
                 conv.act.apply(&mut out[px * g.cout_pad..][..g.cout]);
             }
         }
@@ -362,19 +392,25 @@ mod avx2 {
     //! weight vectors and one broadcast: P ≤ 6 (12 + 2 + 1 = 15 registers).
     use super::{block_for, Activation, Block, PackedConv};
     use std::arch::x86_64::*;
+    use std::ops::Range;
 
     const BLOCKS: [usize; 3] = [6, 5, 4];
 
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn run(conv: &PackedConv, input: &[f32], out: &mut [f32]) {
+    pub(super) unsafe fn run(
+        conv: &PackedConv,
+        input: &[f32],
+        out: &mut [f32],
+        rows: Range<usize>,
+    ) {
         let g = &conv.geom;
         let (_, ys, xs) = g.in_strides;
         let groups = g.cout_pad / 16;
-        let (oh, ow) = g.out_hw;
+        let ow = g.out_hw.1;
         let pix_stride = g.stride.1 * xs;
         let p = block_for(ow, &BLOCKS);
         for c0 in 0..groups {
-            for oy in 0..oh {
+            for oy in rows.clone() {
                 let mut x0 = 0;
                 while x0 < ow {
                     let xs0 = if x0 + p > ow { ow - p } else { x0 };
@@ -387,7 +423,9 @@ mod avx2 {
                         w: conv.weights.as_ptr().add(c0 * 16),
                         w_stride: g.cout_pad,
                         bias: conv.bias.as_ptr().add(c0 * 16),
-                        out: out.as_mut_ptr().add((oy * ow + xs0) * g.cout_pad + c0 * 16),
+                        out: out
+                            .as_mut_ptr()
+                            .add(((oy - rows.start) * ow + xs0) * g.cout_pad + c0 * 16),
                         out_stride: g.cout_pad,
                         relu: conv.act == Activation::Relu,
                     };
@@ -402,7 +440,7 @@ mod avx2 {
             }
         }
         if !matches!(conv.act, Activation::None | Activation::Relu) {
-            for px in 0..oh * ow {
+            for px in 0..rows.len() * ow {
                 conv.act.apply(&mut out[px * g.cout_pad..][..g.cout]);
             }
         }
@@ -515,6 +553,37 @@ mod tests {
     fn matches_reference_on_drqv2_shapes() {
         check(9, 21, 32, 3, 2);
         check(32, 17, 32, 3, 1);
+    }
+
+    #[test]
+    fn row_ranges_put_together_equal_the_whole_output() {
+        let (c, hw, cout, k) = (32, 13, 48, 3);
+        let o = hw - k + 1;
+        let geom = ConvGeometry {
+            cin: c,
+            in_hw: (hw, hw),
+            in_strides: (hw * hw, hw, 1),
+            cout,
+            cout_pad: 48,
+            kernel: (k, k),
+            stride: (1, 1),
+            dilation: (1, 1),
+            out_hw: (o, o),
+        };
+        let mut conv = PackedConv::new(geom, &rand_vec(cout * c * k * k, 4), None);
+        conv.act = Activation::Other(crate::engine::kernels::elementwise::Unary::Tanh);
+        let x = rand_vec(c * hw * hw, 5);
+        let row = conv.row_len();
+        for isa in Isa::all_available() {
+            let mut whole = vec![f32::NAN; conv.geom.out_len()];
+            conv.run_on(isa, &x, &mut whole);
+            let mut parts = vec![f32::NAN; conv.geom.out_len()];
+            for rows in [0..1, 1..5, 5..o] {
+                let out = &mut parts[rows.start * row..rows.end * row];
+                conv.run_rows(isa, &x, out, rows);
+            }
+            assert_eq!(whole, parts, "{isa:?}");
+        }
     }
 
     #[test]

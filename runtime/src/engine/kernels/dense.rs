@@ -8,6 +8,8 @@
 //! channels-last convolution output): rows are permuted at packing time, never the input at
 //! run time.
 
+use std::ops::Range;
+
 use super::{Activation, Isa};
 
 /// A dense layer ready to run.
@@ -63,36 +65,51 @@ impl PackedDense {
 
     /// Runs on a given path (which must be available: checked, falling back to portable).
     pub fn run_on(&self, isa: Isa, x: &[f32], out: &mut [f32]) {
+        self.run_rows(isa, x, out, 0..self.n);
+    }
+
+    /// Computes outputs `rows` only, into `out`, which holds just those (`rows.len()`
+    /// floats): what one thread of a team computes. Ranges that start at a multiple of 4 give
+    /// the very bits of [`PackedDense::run_on`] (rows are summed four at a time, a tail row
+    /// alone, in another order).
+    pub fn run_rows(&self, isa: Isa, x: &[f32], out: &mut [f32], rows: Range<usize>) {
         assert!(
-            x.len() >= self.k && out.len() >= self.n,
+            x.len() >= self.k && rows.end <= self.n && out.len() >= rows.len(),
             "dense buffers too short"
         );
+        let len = rows.len();
         #[cfg(target_arch = "x86_64")]
         match isa {
             Isa::Avx512 if isa.available() => {
                 // SAFETY: AVX-512F is present; reads stay within `k` floats of `x` (masked
-                // tail) and `n·k_pad` of the weights, writes within `n` floats of `out`.
-                unsafe { avx512::run(self, x, out) };
-                self.act.apply(&mut out[..self.n]);
+                // tail) and `n·k_pad` of the weights, writes within `rows.len()` floats of
+                // `out`.
+                unsafe { avx512::run(self, x, out, rows) };
+                self.act.apply(&mut out[..len]);
                 return;
             }
             Isa::Avx2 if isa.available() => {
                 // SAFETY: AVX2 and FMA are present; reads and writes bounded as for AVX-512
                 // (the tail of `x` through a masked load).
-                unsafe { avx2::run(self, x, out) };
-                self.act.apply(&mut out[..self.n]);
+                unsafe { avx2::run(self, x, out, rows) };
+                self.act.apply(&mut out[..len]);
                 return;
             }
             _ => {}
         }
         let _ = isa;
-        self.run_portable(x, out);
+        self.portable_rows(x, out, rows);
     }
 
     /// The portable path (and the reference the AVX-512 path is tested against).
     pub fn run_portable(&self, x: &[f32], out: &mut [f32]) {
+        self.portable_rows(x, out, 0..self.n);
+    }
+
+    fn portable_rows(&self, x: &[f32], out: &mut [f32], rows: Range<usize>) {
         let x = &x[..self.k];
-        for (j, o) in out[..self.n].iter_mut().enumerate() {
+        let len = rows.len();
+        for (o, j) in out[..len].iter_mut().zip(rows) {
             let row = &self.weights[j * self.k_pad..][..self.k];
             // Eight independent partial sums: vectorisable without reassociating a single
             // sum, which the compiler may not do for floats.
@@ -110,7 +127,7 @@ impl PackedDense {
             }
             *o = s + self.bias[j];
         }
-        self.act.apply(&mut out[..self.n]);
+        self.act.apply(&mut out[..len]);
     }
 }
 
@@ -118,15 +135,18 @@ impl PackedDense {
 mod avx512 {
     use super::PackedDense;
     use std::arch::x86_64::*;
+    use std::ops::Range;
 
     #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn run(d: &PackedDense, x: &[f32], out: &mut [f32]) {
+    pub(super) unsafe fn run(d: &PackedDense, x: &[f32], out: &mut [f32], rows: Range<usize>) {
         let full = d.k / 16;
         let tail = d.k % 16;
         let mask: __mmask16 = ((1u32 << tail) - 1) as __mmask16;
         let xp = x.as_ptr();
-        let mut j = 0;
-        while j + 4 <= d.n {
+        // `out` holds rows `rows` only: row `j` is `out[j - first]`.
+        let first = rows.start;
+        let mut j = first;
+        while j + 4 <= rows.end {
             let w = d.weights.as_ptr().add(j * d.k_pad);
             let (w0, w1, w2, w3) = (w, w.add(d.k_pad), w.add(2 * d.k_pad), w.add(3 * d.k_pad));
             let mut a = [_mm512_setzero_ps(); 8];
@@ -164,11 +184,11 @@ mod avx512 {
             }
             for r in 0..4 {
                 let s = _mm512_reduce_add_ps(_mm512_add_ps(a[r], a[r + 4]));
-                *out.get_unchecked_mut(j + r) = s + d.bias[j + r];
+                *out.get_unchecked_mut(j - first + r) = s + d.bias[j + r];
             }
             j += 4;
         }
-        while j < d.n {
+        while j < rows.end {
             let w = d.weights.as_ptr().add(j * d.k_pad);
             let mut a = _mm512_setzero_ps();
             for i in 0..full {
@@ -182,7 +202,7 @@ mod avx512 {
                 let x0 = _mm512_maskz_loadu_ps(mask, xp.add(16 * full));
                 a = _mm512_fmadd_ps(_mm512_loadu_ps(w.add(16 * full)), x0, a);
             }
-            *out.get_unchecked_mut(j) = _mm512_reduce_add_ps(a) + d.bias[j];
+            *out.get_unchecked_mut(j - first) = _mm512_reduce_add_ps(a) + d.bias[j];
             j += 1;
         }
     }
@@ -194,6 +214,7 @@ mod avx2 {
     //! accumulators per row (8 registers), the shared input vectors loaded once.
     use super::PackedDense;
     use std::arch::x86_64::*;
+    use std::ops::Range;
 
     /// The sum of a vector's eight lanes.
     #[inline]
@@ -205,15 +226,17 @@ mod avx2 {
     }
 
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn run(d: &PackedDense, x: &[f32], out: &mut [f32]) {
+    pub(super) unsafe fn run(d: &PackedDense, x: &[f32], out: &mut [f32], rows: Range<usize>) {
         let full = d.k / 8;
         let tail = d.k % 8;
         // Lanes below `tail` load, the rest read as zero (and touch no memory).
         let lanes: [i32; 8] = std::array::from_fn(|i| if i < tail { -1 } else { 0 });
         let mask = _mm256_loadu_si256(lanes.as_ptr().cast());
         let xp = x.as_ptr();
-        let mut j = 0;
-        while j + 4 <= d.n {
+        // `out` holds rows `rows` only: row `j` is `out[j - first]`.
+        let first = rows.start;
+        let mut j = first;
+        while j + 4 <= rows.end {
             let w = d.weights.as_ptr().add(j * d.k_pad);
             let rows = [w, w.add(d.k_pad), w.add(2 * d.k_pad), w.add(3 * d.k_pad)];
             let mut a = [_mm256_setzero_ps(); 8];
@@ -242,11 +265,12 @@ mod avx2 {
                 }
             }
             for r in 0..4 {
-                *out.get_unchecked_mut(j + r) = sum(_mm256_add_ps(a[r], a[r + 4])) + d.bias[j + r];
+                *out.get_unchecked_mut(j - first + r) =
+                    sum(_mm256_add_ps(a[r], a[r + 4])) + d.bias[j + r];
             }
             j += 4;
         }
-        while j < d.n {
+        while j < rows.end {
             let w = d.weights.as_ptr().add(j * d.k_pad);
             let mut a = _mm256_setzero_ps();
             for i in 0..full {
@@ -260,7 +284,7 @@ mod avx2 {
                 let x0 = _mm256_maskload_ps(xp.add(8 * full), mask);
                 a = _mm256_fmadd_ps(_mm256_loadu_ps(w.add(8 * full)), x0, a);
             }
-            *out.get_unchecked_mut(j) = sum(a) + d.bias[j];
+            *out.get_unchecked_mut(j - first) = sum(a) + d.bias[j];
             j += 1;
         }
     }
@@ -306,6 +330,26 @@ mod tests {
             (4, 31),
         ] {
             check(n, k);
+        }
+    }
+
+    #[test]
+    fn row_ranges_put_together_equal_the_whole_output() {
+        let (n, k) = (50, 1000);
+        let w = rand_vec(n * k, 10);
+        let ident: Vec<usize> = (0..k).collect();
+        let mut d = PackedDense::new(n, k, &ident, |kl, j| w[kl * n + j], Some(rand_vec(n, 11)));
+        d.act = Activation::Other(crate::engine::kernels::elementwise::Unary::Tanh);
+        let x = rand_vec(k, 12);
+        for isa in Isa::all_available() {
+            let mut whole = vec![f32::NAN; n];
+            d.run_on(isa, &x, &mut whole);
+            let mut parts = vec![f32::NAN; n];
+            // Ranges starting at multiples of four (one of four rows, one ending in the tail).
+            for rows in [0..4, 4..20, 20..n] {
+                d.run_rows(isa, &x, &mut parts[rows.clone()], rows);
+            }
+            assert_eq!(whole, parts, "{isa:?}");
         }
     }
 
