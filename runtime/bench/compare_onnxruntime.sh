@@ -6,6 +6,10 @@
 #   runtime/bench/compare_onnxruntime.sh [MODEL.onnx] [--threads N] [--runs N] [--rounds N]
 #                                        [--paths "avx512 avx2 portable"]
 #
+# --threads N: threads computing each observation, for both: onnxruntime's
+# intra_op_num_threads and the d3rq runtime's --intra-threads (its latency mode); stock tract
+# always computes an observation on one thread.
+#
 # The portable kernels are an order of magnitude slower: they run 2000 calls (the fewest a
 # p99.9 takes) whatever --runs says.
 # onnxruntime comes from PyPI into the ignored venv .venv-ort at the repository root (created
@@ -47,7 +51,7 @@ trap 'rm -rf "$out"' EXIT
 for r in $(seq 1 "$rounds"); do
   for isa in $paths; do
     n="$runs"; [ "$isa" = portable ] && n=2000
-    D3RQ_RUNTIME_ISA="$isa" "$bin" bench --model "$model" --runs "$n" --threads "$threads" \
+    D3RQ_RUNTIME_ISA="$isa" "$bin" bench --model "$model" --runs "$n" --intra-threads "$threads" \
       --seconds 1 --engine native --json > "$out/native-$isa.$r.json"
   done
   "$bin" bench --model "$model" --runs "$runs" --engine tract --seconds 1 --json > "$out/tract.$r.json"
@@ -64,7 +68,7 @@ def load(name):
 native = {isa: load(f"native-{isa}")[0] for isa in paths}
 tr, tr0 = load("tract"); ort, ort0 = load("ort")
 print(f"model {model}; {tr0['runs']} runs per engine (portable: 2000), {rounds} round(s), median over rounds")
-print(f"onnxruntime: {ort0['engine']}, intra_op_num_threads={threads}; d3rq runtime: native engine, one thread per observation")
+print(f"onnxruntime: {ort0['engine']}, intra_op_num_threads={threads}; d3rq runtime: native engine, {threads} thread(s) per observation; tract: one")
 print(f"{'':18}" + "".join(f"{k[:-3]:>10}" for k in keys))
 rows = [(f"d3rq {isa}", native[isa]) for isa in paths] + [("tract 0.23", tr), ("onnxruntime", ort)]
 for name, row in rows:

@@ -115,6 +115,14 @@ pub enum RuntimeError {
     /// Running the graph failed.
     #[error("inference failed: {0}")]
     Inference(String),
+    /// A team of threads on one observation could not be set up.
+    #[error("{threads} threads per observation: {reason}")]
+    IntraThreads {
+        /// Threads asked for.
+        threads: usize,
+        /// Why not.
+        reason: String,
+    },
 }
 
 /// Result with [`RuntimeError`].

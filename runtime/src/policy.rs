@@ -5,6 +5,7 @@ use crate::engine::buffers::Buffers;
 use crate::engine::compile;
 use crate::engine::kernels::{self, Isa};
 use crate::engine::program::InputSlot;
+use crate::engine::team::Team;
 use crate::engine::{outputs_agree, probe_observation, EngineKind, Program, TractEngine};
 use crate::error::{Result, RuntimeError};
 use crate::model_file::{self, format_dims, ModelFile};
@@ -170,6 +171,8 @@ enum State {
 pub struct Policy {
     model: Arc<PolicyModel>,
     state: State,
+    /// Threads that compute each observation together ([`Policy::set_intra_threads`]).
+    team: Option<Team>,
 }
 
 impl std::fmt::Debug for Policy {
@@ -204,6 +207,50 @@ impl Policy {
     /// The shared model, to make policies for other threads ([`PolicyModel::policy`]).
     pub fn model(&self) -> &Arc<PolicyModel> {
         &self.model
+    }
+
+    /// Computes each observation on `threads` threads together (1: the calling thread alone,
+    /// the default): a latency mode for a control loop with a core to spare. Convolutions and
+    /// large dense layers are shared out by output rows, with the same bits as one thread;
+    /// the calling thread waits while the team works. The team's threads take the scheduling
+    /// policy and priority of the thread that calls this (so call it after a real-time setup,
+    /// e.g. `SCHED_FIFO`, of the control thread) and no CPU affinity. Native engine only.
+    pub fn set_intra_threads(&mut self, threads: usize) -> Result<()> {
+        let refuse = |reason: String| RuntimeError::IntraThreads { threads, reason };
+        if threads == 0 {
+            return Err(refuse("at least 1 is needed".into()));
+        }
+        if threads == 1 {
+            self.team = None;
+            return Ok(());
+        }
+        if !matches!(self.state, State::Native(_)) {
+            return Err(refuse(
+                "this policy runs on tract, which computes an observation on one thread; \
+                 the native engine shares one out"
+                    .into(),
+            ));
+        }
+        let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+        if threads > cpus {
+            return Err(refuse(format!(
+                "this process may use {cpus} CPU(s); more threads than that only wait for \
+                 each other"
+            )));
+        }
+        let scheduling = crate::realtime::current_scheduling();
+        self.team = Some(
+            Team::new(threads, move |_| {
+                crate::realtime::set_scheduling(scheduling)
+            })
+            .map_err(refuse)?,
+        );
+        Ok(())
+    }
+
+    /// Threads that compute each observation (1 unless [`Policy::set_intra_threads`] set more).
+    pub fn intra_threads(&self) -> usize {
+        self.team.as_ref().map_or(1, Team::threads)
     }
 
     /// Computes the action for one observation.
@@ -267,7 +314,10 @@ impl Policy {
                     }
                     (InputSlot::U8, Obs::F32(_)) => unreachable!("refused above"),
                 };
-                program.run(bufs, bytes)
+                match &self.team {
+                    Some(team) => program.run_team(bufs, bytes, team),
+                    None => program.run(bufs, bytes),
+                }
             }
             State::Tract { state, out } => {
                 let tract = self
@@ -624,6 +674,7 @@ impl PolicyModel {
         Ok(Policy {
             model: Arc::clone(self),
             state,
+            team: None,
         })
     }
 
@@ -635,6 +686,7 @@ impl PolicyModel {
             t.state()
                 .map(|s| Policy {
                     model: Arc::clone(self),
+                    team: None,
                     state: State::Tract {
                         state: Box::new(s),
                         out: Vec::new(),

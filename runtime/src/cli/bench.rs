@@ -2,7 +2,8 @@
 //!
 //! Latency: one thread, one observation per call, `--runs` timed calls after `--warmup`
 //! untimed ones, observations cycling through a fixed pseudo-random set (so the input is
-//! not always the same bytes in cache). Throughput: `--threads` threads, each with its own
+//! not always the same bytes in cache), on `--intra-threads` threads per observation (1: the
+//! calling thread alone; more: `Policy::set_intra_threads`). Throughput: `--threads` threads, each with its own
 //! `Policy` on the shared model, acting as fast as they can for `--seconds`.
 
 use super::ModelArgs;
@@ -20,6 +21,10 @@ pub struct Args {
     /// Threads for the throughput measurement (independent policies on the shared model).
     #[arg(long, default_value_t = 1)]
     threads: usize,
+    /// Threads computing each observation of the latency measurement together (the
+    /// latency mode of `Policy::set_intra_threads`; 1 = one thread).
+    #[arg(long, default_value_t = 1)]
+    intra_threads: usize,
     /// Timed single-observation runs (at least 2000).
     #[arg(long, default_value_t = 5000)]
     runs: usize,
@@ -47,6 +52,8 @@ struct Report {
     p999_ms: f64,
     max_ms: f64,
     mean_ms: f64,
+    /// Threads per observation of the latency rows.
+    intra_threads: usize,
     threads: usize,
     throughput_obs_per_s: f64,
     throughput_1_thread_obs_per_s: f64,
@@ -141,17 +148,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.threads == 0 {
         bail!("--threads must be at least 1");
     }
-    let mut policy = args.model.load()?;
+    let policy = args.model.load()?;
     let obs = ObsSet::new(&policy, 16);
+    let mut latency_policy = policy.model().policy()?;
+    latency_policy.set_intra_threads(args.intra_threads)?;
     for i in 0..args.warmup {
-        obs.act(&mut policy, i)?;
+        obs.act(&mut latency_policy, i)?;
     }
     let mut nanos = Vec::with_capacity(args.runs);
     for i in 0..args.runs {
         let t = Instant::now();
-        obs.act(&mut policy, i)?;
+        obs.act(&mut latency_policy, i)?;
         nanos.push(t.elapsed().as_nanos() as u64);
     }
+    drop(latency_policy); // its team's threads would take cores from the throughput runs
     let s = Summary::of_nanos(&nanos);
     let single = throughput(&policy, &obs, 1, args.seconds)?;
     let multi = if args.threads > 1 {
@@ -170,6 +180,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         p999_ms: s.p999_ms,
         max_ms: s.max_ms,
         mean_ms: s.mean_ms,
+        intra_threads: args.intra_threads,
         threads: args.threads,
         throughput_obs_per_s: multi,
         throughput_1_thread_obs_per_s: single,
@@ -181,8 +192,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .kernels
             .map(|k| format!(", {k} kernels"))
             .unwrap_or_default();
+        let on = match args.intra_threads {
+            1 => "one thread".to_string(),
+            n => format!("{n} threads per observation"),
+        };
         println!(
-            "{} ({} engine{kernels}), one observation per call, one thread:",
+            "{} ({} engine{kernels}), one observation per call, {on}:",
             report.model, report.engine
         );
         print!(

@@ -66,6 +66,10 @@ pub struct Args {
     /// Pin the loop's thread to this CPU (with or without --rt).
     #[arg(long)]
     cpu: Option<usize>,
+    /// Threads computing each observation together (latency mode, native engine; the team
+    /// takes the loop thread's --rt priority, not its --cpu). 1 = the loop's thread alone.
+    #[arg(long, default_value_t = 1)]
+    intra_threads: usize,
     /// Write one CSV row per tick (episode, tick, work, inference, wake-up lateness, overrun,
     /// skipped deadlines; times in µs) for plotting a soak run.
     #[arg(long)]
@@ -93,6 +97,7 @@ struct Output {
     episodes: Vec<f64>,
     mean_return: f64,
     realtime: RealtimeApplied,
+    intra_threads: usize,
     #[serde(flatten)]
     report: LoopReport,
 }
@@ -261,6 +266,8 @@ pub fn run(args: Args) -> Result<()> {
         cpu: args.cpu,
     })
     .context("--rt / --cpu")?;
+    // After the real-time settings: the team's threads take the loop thread's priority.
+    policy.set_intra_threads(args.intra_threads)?;
     let mut scheduler = FixedRateScheduler::new(MonotonicClock::new(), period, DEFAULT_SPIN);
     for episode in 0..args.episodes.max(1) {
         let seed = (episode == 0).then_some(args.seed);
@@ -396,6 +403,7 @@ pub fn run(args: Args) -> Result<()> {
             episodes: returns,
             mean_return,
             realtime: applied,
+            intra_threads: args.intra_threads,
             report,
         };
         println!("{}", serde_json::to_string(&out)?);
@@ -410,7 +418,8 @@ pub fn run(args: Args) -> Result<()> {
             println!("  episode {i}: return {r:.1}");
         }
         println!("  mean return {mean_return:.1}");
-        println!("  real-time settings: {}\n", applied.describe());
+        println!("  real-time settings: {}", applied.describe());
+        println!("  threads per observation: {}\n", args.intra_threads);
         print!("{}", report.to_table());
     }
     Ok(())

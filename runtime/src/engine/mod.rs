@@ -11,6 +11,7 @@ pub mod buffers;
 pub mod compile;
 pub mod kernels;
 pub mod program;
+pub mod team;
 #[cfg(test)]
 pub(crate) mod test_values;
 

@@ -5,6 +5,7 @@ use super::kernels::conv::PackedConv;
 use super::kernels::dense::PackedDense;
 use super::kernels::elementwise::{self as ew, Binary, ConstOperand, Grid, Unary};
 use super::kernels::pool::Pool;
+use super::team::Team;
 
 /// One step of a program. Every step reads and writes buffers of fixed size; none allocates.
 #[derive(Debug, Clone)]
@@ -170,6 +171,28 @@ impl Program {
         for step in &self.steps {
             run_step(step, bufs, bytes);
         }
+        &bufs.get(self.output.0)[..self.output.1]
+    }
+
+    /// [`Program::run`] on a team of threads: convolutions and large dense layers shared out,
+    /// the same bits as one thread.
+    pub fn run_team<'b>(&self, bufs: &'b mut Buffers, bytes: &[u8], team: &Team) -> &'b [f32] {
+        let isa = super::kernels::isa();
+        team.run(|| {
+            for step in &self.steps {
+                match step {
+                    Step::Conv { src, dst, conv } => {
+                        let (s, d) = bufs.src_dst(*src, *dst);
+                        team.conv(conv, isa, s, d);
+                    }
+                    Step::Dense { src, dst, dense } => {
+                        let (s, d) = bufs.src_dst(*src, *dst);
+                        team.dense(dense, isa, s, d);
+                    }
+                    _ => run_step(step, bufs, bytes),
+                }
+            }
+        });
         &bufs.get(self.output.0)[..self.output.1]
     }
 
