@@ -212,9 +212,11 @@ impl Policy {
     /// Computes each observation on `threads` threads together (1: the calling thread alone,
     /// the default): a latency mode for a control loop with a core to spare. Convolutions and
     /// large dense layers are shared out by output rows, with the same bits as one thread;
-    /// the calling thread waits while the team works. The team's threads take the scheduling
-    /// policy and priority of the thread that calls this (so call it after a real-time setup,
-    /// e.g. `SCHED_FIFO`, of the control thread) and no CPU affinity. Native engine only.
+    /// the calling thread computes its share too. The `threads − 1` helpers spin for 1 ms
+    /// after each observation, then park (so between observations of a loop faster than
+    /// that, a core is busy); they take the scheduling policy and priority of the thread that
+    /// calls this (call it after a real-time setup, e.g. `SCHED_FIFO`, of the control thread)
+    /// and no CPU affinity. Native engine only.
     pub fn set_intra_threads(&mut self, threads: usize) -> Result<()> {
         let refuse = |reason: String| RuntimeError::IntraThreads { threads, reason };
         if threads == 0 {
@@ -240,10 +242,8 @@ impl Policy {
         }
         let scheduling = crate::realtime::current_scheduling();
         self.team = Some(
-            Team::new(threads, move |_| {
-                crate::realtime::set_scheduling(scheduling)
-            })
-            .map_err(refuse)?,
+            Team::new(threads, move || crate::realtime::set_scheduling(scheduling))
+                .map_err(refuse)?,
         );
         Ok(())
     }

@@ -178,21 +178,19 @@ impl Program {
     /// the same bits as one thread.
     pub fn run_team<'b>(&self, bufs: &'b mut Buffers, bytes: &[u8], team: &Team) -> &'b [f32] {
         let isa = super::kernels::isa();
-        team.run(|| {
-            for step in &self.steps {
-                match step {
-                    Step::Conv { src, dst, conv } => {
-                        let (s, d) = bufs.src_dst(*src, *dst);
-                        team.conv(conv, isa, s, d);
-                    }
-                    Step::Dense { src, dst, dense } => {
-                        let (s, d) = bufs.src_dst(*src, *dst);
-                        team.dense(dense, isa, s, d);
-                    }
-                    _ => run_step(step, bufs, bytes),
+        for step in &self.steps {
+            match step {
+                Step::Conv { src, dst, conv } => {
+                    let (s, d) = bufs.src_dst(*src, *dst);
+                    team.conv(conv, isa, s, d);
                 }
+                Step::Dense { src, dst, dense } => {
+                    let (s, d) = bufs.src_dst(*src, *dst);
+                    team.dense(dense, isa, s, d);
+                }
+                _ => run_step(step, bufs, bytes),
             }
-        });
+        }
         &bufs.get(self.output.0)[..self.output.1]
     }
 
