@@ -89,6 +89,19 @@ int32_t d3rq_policy_act_f32(struct D3rqPolicy *policy,
                             size_t action_len);
 
 /*
+ Computes each observation of `policy` on `threads` threads together (1: the calling thread
+ alone, the default): the latency mode for a control process with a core to spare, the same
+ actions bit for bit. The helpers spin for 1 ms after each observation, then park, and take
+ the calling thread's scheduling policy and priority (call this after the control thread's
+ real-time setup). Returns 0, or -1 on error (NULL handle, 0 threads, more threads than the
+ process's CPUs, a policy on the tract engine).
+
+ # Safety
+ `policy` is NULL or a live handle used by no other thread meanwhile.
+ */
+int32_t d3rq_policy_set_intra_threads(struct D3rqPolicy *policy, size_t threads);
+
+/*
  Frees a policy from `d3rq_policy_load` (NULL is ignored).
 
  # Safety

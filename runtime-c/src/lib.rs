@@ -189,6 +189,30 @@ pub unsafe extern "C" fn d3rq_policy_act_f32(
     })
 }
 
+/// Computes each observation of `policy` on `threads` threads together (1: the calling thread
+/// alone, the default): the latency mode for a control process with a core to spare, the same
+/// actions bit for bit. The helpers spin for 1 ms after each observation, then park, and take
+/// the calling thread's scheduling policy and priority (call this after the control thread's
+/// real-time setup). Returns 0, or -1 on error (NULL handle, 0 threads, more threads than the
+/// process's CPUs, a policy on the tract engine).
+///
+/// # Safety
+/// `policy` is NULL or a live handle used by no other thread meanwhile.
+#[no_mangle]
+pub unsafe extern "C" fn d3rq_policy_set_intra_threads(
+    policy: *mut D3rqPolicy,
+    threads: usize,
+) -> i32 {
+    guard(D3RQ_ERROR, || {
+        // SAFETY: NULL or live and not used by another thread, per the contract.
+        let p = unsafe { policy.as_mut() }.ok_or("policy is NULL")?;
+        p.policy
+            .set_intra_threads(threads)
+            .map_err(|e| e.to_string())?;
+        Ok(D3RQ_OK)
+    })
+}
+
 /// Frees a policy from `d3rq_policy_load` (NULL is ignored).
 ///
 /// # Safety

@@ -129,3 +129,52 @@ fn c_program_reproduces_onnxruntime() {
     );
     let _ = std::fs::remove_dir_all(&tmp);
 }
+
+#[test]
+fn two_threads_per_observation_act_as_one_and_bad_requests_are_refused() {
+    use d3rq_runtime::*;
+    let model = std::ffi::CString::new(
+        crate_dir()
+            .join("../models/cartpole_balance_pixels.onnx")
+            .to_str()
+            .unwrap(),
+    )
+    .unwrap();
+    // SAFETY: valid NUL-terminated path, NULL task; the handles are used on this thread only,
+    // buffers have the lengths given, and each handle is freed once.
+    unsafe {
+        let one = d3rq_policy_load(model.as_ptr(), std::ptr::null());
+        let two = d3rq_policy_load(model.as_ptr(), std::ptr::null());
+        assert!(!one.is_null() && !two.is_null());
+        let error = || {
+            std::ffi::CStr::from_ptr(d3rq_last_error())
+                .to_string_lossy()
+                .into_owned()
+        };
+        assert_eq!(
+            d3rq_policy_set_intra_threads(std::ptr::null_mut(), 2),
+            D3RQ_ERROR
+        );
+        assert!(error().contains("NULL"), "{}", error());
+        assert_eq!(d3rq_policy_set_intra_threads(two, 0), D3RQ_ERROR);
+        assert!(error().contains("0 threads"), "{}", error());
+        let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+        if cpus >= 2 {
+            assert_eq!(d3rq_policy_set_intra_threads(two, 2), D3RQ_OK);
+        }
+        let n = d3rq_policy_obs_len(one);
+        let obs: Vec<u8> = (0..n).map(|i| (i * 37 % 251) as u8).collect();
+        let (mut a, mut b) = ([0f32; 1], [0f32; 1]);
+        assert_eq!(
+            d3rq_policy_act_u8(one, obs.as_ptr(), n, a.as_mut_ptr(), 1),
+            D3RQ_OK
+        );
+        assert_eq!(
+            d3rq_policy_act_u8(two, obs.as_ptr(), n, b.as_mut_ptr(), 1),
+            D3RQ_OK
+        );
+        assert_eq!(a, b);
+        d3rq_policy_free(one);
+        d3rq_policy_free(two);
+    }
+}
