@@ -233,6 +233,46 @@ fn prefault_stack() {
     std::hint::black_box(&buf);
 }
 
+/// A thread's scheduling policy and priority (`sched_getscheduler`, `sched_getparam`).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Scheduling {
+    policy: i32,
+    priority: i32,
+}
+
+/// The calling thread's scheduling, `None` where it cannot be read.
+pub(crate) fn current_scheduling() -> Option<Scheduling> {
+    // SAFETY: queries of the calling thread (pid 0); `param` is a valid out-pointer.
+    unsafe {
+        let policy = libc::sched_getscheduler(0);
+        let mut param: libc::sched_param = std::mem::zeroed();
+        if policy < 0 || libc::sched_getparam(0, &mut param) != 0 {
+            return None;
+        }
+        Some(Scheduling {
+            policy,
+            priority: param.sched_priority,
+        })
+    }
+}
+
+/// Gives the calling thread `scheduling` (what a thread created by a real-time thread should
+/// run at). Ordinary scheduling is left as it is; a real-time one the process may not set
+/// leaves the thread as it was (the creating thread had the permission, so this is rare).
+pub(crate) fn set_scheduling(scheduling: Option<Scheduling>) {
+    let Some(s) = scheduling else { return };
+    if s.policy == libc::SCHED_OTHER {
+        return;
+    }
+    let param = libc::sched_param {
+        sched_priority: s.priority,
+    };
+    // SAFETY: sets the calling thread's (pid 0) policy from a valid `sched_param`.
+    unsafe {
+        libc::sched_setscheduler(0, s.policy, &param);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -332,45 +372,5 @@ mod tests {
             msg.contains("CAP_SYS_NICE") && msg.contains("limits.conf") && msg.contains("setcap"),
             "{msg}"
         );
-    }
-}
-
-/// A thread's scheduling policy and priority (`sched_getscheduler`, `sched_getparam`).
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct Scheduling {
-    policy: i32,
-    priority: i32,
-}
-
-/// The calling thread's scheduling, `None` where it cannot be read.
-pub(crate) fn current_scheduling() -> Option<Scheduling> {
-    // SAFETY: queries of the calling thread (pid 0); `param` is a valid out-pointer.
-    unsafe {
-        let policy = libc::sched_getscheduler(0);
-        let mut param: libc::sched_param = std::mem::zeroed();
-        if policy < 0 || libc::sched_getparam(0, &mut param) != 0 {
-            return None;
-        }
-        Some(Scheduling {
-            policy,
-            priority: param.sched_priority,
-        })
-    }
-}
-
-/// Gives the calling thread `scheduling` (what a thread created by a real-time thread should
-/// run at). Ordinary scheduling is left as it is; a real-time one the process may not set
-/// leaves the thread as it was (the creating thread had the permission, so this is rare).
-pub(crate) fn set_scheduling(scheduling: Option<Scheduling>) {
-    let Some(s) = scheduling else { return };
-    if s.policy == libc::SCHED_OTHER {
-        return;
-    }
-    let param = libc::sched_param {
-        sched_priority: s.priority,
-    };
-    // SAFETY: sets the calling thread's (pid 0) policy from a valid `sched_param`.
-    unsafe {
-        libc::sched_setscheduler(0, s.policy, &param);
     }
 }

@@ -3,8 +3,8 @@
 //! Latency: one thread, one observation per call, `--runs` timed calls after `--warmup`
 //! untimed ones, observations cycling through a fixed pseudo-random set (so the input is
 //! not always the same bytes in cache), on `--intra-threads` threads per observation (1: the
-//! calling thread alone; more: `Policy::set_intra_threads`). Throughput: `--threads` threads, each with its own
-//! `Policy` on the shared model, acting as fast as they can for `--seconds`.
+//! calling thread alone; more: `Policy::set_intra_threads`). Throughput: `--threads` threads,
+//! each with its own `Policy` on the shared model, acting as fast as they can for `--seconds`.
 
 use super::ModelArgs;
 use anyhow::bail;

@@ -169,7 +169,7 @@ impl Program {
     /// a float program's input was written to its buffer by the caller). Returns the output.
     pub fn run<'b>(&self, bufs: &'b mut Buffers, bytes: &[u8]) -> &'b [f32] {
         for step in &self.steps {
-            run_step(step, bufs, bytes);
+            run_step(step, bufs, bytes, None);
         }
         &bufs.get(self.output.0)[..self.output.1]
     }
@@ -177,19 +177,8 @@ impl Program {
     /// [`Program::run`] on a team of threads: convolutions and large dense layers shared out,
     /// the same bits as one thread.
     pub fn run_team<'b>(&self, bufs: &'b mut Buffers, bytes: &[u8], team: &Team) -> &'b [f32] {
-        let isa = super::kernels::isa();
         for step in &self.steps {
-            match step {
-                Step::Conv { src, dst, conv } => {
-                    let (s, d) = bufs.src_dst(*src, *dst);
-                    team.conv(conv, isa, s, d);
-                }
-                Step::Dense { src, dst, dense } => {
-                    let (s, d) = bufs.src_dst(*src, *dst);
-                    team.dense(dense, isa, s, d);
-                }
-                _ => run_step(step, bufs, bytes),
-            }
+            run_step(step, bufs, bytes, Some(team));
         }
         &bufs.get(self.output.0)[..self.output.1]
     }
@@ -197,13 +186,14 @@ impl Program {
     /// Runs the steps one by one, calling `each(index)` after each (for per-step timing).
     pub fn run_observed(&self, bufs: &mut Buffers, bytes: &[u8], mut each: impl FnMut(usize)) {
         for (i, step) in self.steps.iter().enumerate() {
-            run_step(step, bufs, bytes);
+            run_step(step, bufs, bytes, None);
             each(i);
         }
     }
 }
 
-fn run_step(step: &Step, bufs: &mut Buffers, bytes: &[u8]) {
+/// Runs one step; with a `team`, convolutions and dense layers are shared out on it.
+fn run_step(step: &Step, bufs: &mut Buffers, bytes: &[u8], team: Option<&Team>) {
     match step {
         Step::Lut { dst, lut } => {
             let d = bufs.get_mut(*dst);
@@ -263,11 +253,17 @@ fn run_step(step: &Step, bufs: &mut Buffers, bytes: &[u8]) {
         }
         Step::Conv { src, dst, conv } => {
             let (s, d) = bufs.src_dst(*src, *dst);
-            conv.run(s, d);
+            match team {
+                Some(team) => team.conv(conv, s, d),
+                None => conv.run(s, d),
+            }
         }
         Step::Dense { src, dst, dense } => {
             let (s, d) = bufs.src_dst(*src, *dst);
-            dense.run(s, d);
+            match team {
+                Some(team) => team.dense(dense, s, d),
+                None => dense.run(s, d),
+            }
         }
         Step::Pool { src, dst, pool } => {
             let (s, d) = bufs.src_dst(*src, *dst);

@@ -21,9 +21,9 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use super::kernels;
 use super::kernels::conv::PackedConv;
 use super::kernels::dense::PackedDense;
-use super::kernels::Isa;
 
 /// How long a helper spins for the next chunk after its last one before it parks: longer than
 /// the gaps between the steps of one observation, shorter than a control period's idle time
@@ -194,7 +194,8 @@ impl Team {
     }
 
     /// The convolution, its output rows shared out.
-    pub(crate) fn conv(&self, conv: &PackedConv, isa: Isa, input: &[f32], out: &mut [f32]) {
+    pub(crate) fn conv(&self, conv: &PackedConv, input: &[f32], out: &mut [f32]) {
+        let isa = kernels::isa();
         let rows = conv.geom.out_hw.0;
         let row = conv.row_len();
         // A few chunks per thread, so one the OS delays is made up by the others.
@@ -213,11 +214,12 @@ impl Team {
     }
 
     /// The dense layer, its outputs shared out when it is large.
-    pub(crate) fn dense(&self, dense: &PackedDense, isa: Isa, x: &[f32], out: &mut [f32]) {
+    pub(crate) fn dense(&self, dense: &PackedDense, x: &[f32], out: &mut [f32]) {
         if dense.n * dense.k < MIN_SPLIT_DENSE || dense.n < 8 {
-            dense.run_on(isa, x, out);
+            dense.run(x, out);
             return;
         }
+        let isa = kernels::isa();
         // Multiples of 4 rows: the kernels' blocks, so the bits equal one thread's.
         let per_chunk = (dense.n / (4 * self.threads()) / 4 * 4).max(4);
         let n = dense.n;
