@@ -35,7 +35,6 @@ pub struct Session {
     agent: Agent,
     /// Shared with the sampler thread and the actors.
     replay: Arc<RwLock<Replay>>,
-    layout: ObsShape,
     schedule: Schedule,
     progress: Progress,
     logs: RunLogs,
@@ -44,7 +43,6 @@ pub struct Session {
     metrics: MetricsAcc,
     position: Position,
     last_ckpt_frame: u64,
-    resumed: bool,
 }
 
 /// Where a run is: what a checkpoint stores besides the weights and the replay.
@@ -177,12 +175,10 @@ impl Session {
             logs: RunLogs::open(&dir)?,
             clock: RunClock::start(counters.wall_seconds, frame),
             last_ckpt_frame: frame,
-            resumed,
             config,
             dir,
             agent,
             replay: Arc::new(RwLock::new(replay)),
-            layout,
             schedule,
             progress,
             metrics: MetricsAcc::default(),
@@ -262,7 +258,7 @@ impl Session {
 
     /// The replay's layout.
     pub fn layout(&self) -> ObsShape {
-        self.layout
+        self.agent.spec().obs
     }
 
     /// The seed for the first reset of env stream `stream` (0.. actors, `EVAL_STREAM` for the
@@ -270,7 +266,7 @@ impl Session {
     /// resume count (the task generators' states are not checkpointed).
     pub fn env_seed(&self, stream: u64) -> u32 {
         let base = if stream == EVAL_STREAM { 0 } else { stream };
-        if !self.resumed {
+        if self.position.counters.resumes == 0 {
             return (self.config.seed + base) as u32;
         }
         let mut r = Rng::for_stream(
