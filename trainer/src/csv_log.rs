@@ -25,10 +25,12 @@ pub const COLUMNS: &[&str] = &[
     "updates",
     "wall_s",
     "actor",
+    "update_ms",
 ];
 
-/// The columns of logs written before the `actor` column existed (migrated on resume).
-const COLUMNS_BEFORE_ACTOR: usize = 13;
+/// Column counts of logs written by earlier versions (before `actor`, before `update_ms`):
+/// every column added since is appended, so on resume their rows get empty cells at the end.
+const OLDER_COLUMN_COUNTS: &[usize] = &[13, 14];
 
 /// One row; `None` (and a non-finite loss) is written as an empty cell.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
@@ -71,6 +73,11 @@ pub struct Row {
     /// Who collected the episode: `local-K` (an actor of the learner's machine), `remote-K`
     /// (an actor through the broker); `learner` for evaluations.
     pub actor: String,
+    /// Mean wall milliseconds of the learner's updates since the previous row (the update's
+    /// work alone: no waiting for a batch, no acting), so a row shows what the learner alone
+    /// would allow: `1000 / update_ms` updates per second.
+    #[serde(serialize_with = "optional_2")]
+    pub update_ms: Option<f64>,
 }
 
 fn decimals<S: Serializer>(x: f64, places: usize, s: S) -> Result<S::Ok, S::Error> {
@@ -87,6 +94,13 @@ fn decimals_2<S: Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
 
 fn decimals_4<S: Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
     decimals(*x, 4, s)
+}
+
+fn optional_2<S: Serializer>(x: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+    match x {
+        Some(v) if v.is_finite() => decimals(*v, 2, s),
+        _ => s.serialize_str(""),
+    }
 }
 
 fn optional_6<S: Serializer>(x: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
@@ -147,8 +161,8 @@ impl CsvLog {
     }
 
     /// Rewrites `path` (atomically) keeping the header and the rows with `frame <= last_frame`
-    /// (no row when `last_frame` is `None`). A log from before the `actor` column gets it
-    /// (empty in the old rows).
+    /// (no row when `last_frame` is `None`). A log from before the `actor` or `update_ms`
+    /// column gets them (empty in the old rows).
     pub fn truncate_after(path: &Path, last_frame: Option<u64>) -> Result<(), WriteError> {
         let Ok(file) = File::open(path) else {
             return Ok(()); // nothing logged yet
@@ -171,8 +185,10 @@ impl CsvLog {
             let complete = record.len() == columns;
             let keep = matches!((frame, last_frame), (Some(f), Some(last)) if f <= last);
             if complete && keep {
-                if columns == COLUMNS_BEFORE_ACTOR {
-                    record.push_field("");
+                if OLDER_COLUMN_COUNTS.contains(&columns) {
+                    for _ in columns..COLUMNS.len() {
+                        record.push_field("");
+                    }
                 }
                 out.write_record(&record).map_err(|e| csv_error(path, e))?;
             }
@@ -244,11 +260,11 @@ mod tests {
     }
 
     #[test]
-    fn a_log_from_before_the_actor_column_gets_it_on_resume() {
+    fn logs_from_before_the_actor_and_update_columns_get_them_on_resume() {
         let dir = std::env::temp_dir().join(format!("d3rq-csv-old-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("train.csv");
-        let old_header = COLUMNS[..COLUMNS_BEFORE_ACTOR].join(",");
+        let old_header = COLUMNS[..13].join(",");
         std::fs::write(
             &path,
             format!("{old_header}\n1000,500,1,10.0,500.0,,2.00,,,,1.0000,0,5.0\n2000,1000,2,11.0,500.0,,2.00,,,,1.0000,0,9.0\n"),
@@ -265,8 +281,31 @@ mod tests {
         let text = std::fs::read_to_string(&path).unwrap();
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines[0], COLUMNS.join(","));
-        assert!(lines[1].ends_with("5.0,"), "{}", lines[1]);
-        assert!(lines[2].ends_with(",remote-2"), "{}", lines[2]);
+        assert!(lines[1].ends_with("5.0,,"), "{}", lines[1]);
+        assert!(lines[2].ends_with(",remote-2,"), "{}", lines[2]);
+        assert!(lines.iter().all(|l| l.split(',').count() == COLUMNS.len()));
+
+        // A log with `actor` but not `update_ms` (the version before it).
+        let header_14 = COLUMNS[..14].join(",");
+        std::fs::write(
+            &path,
+            format!("{header_14}\n1000,500,1,10.0,500.0,,2.00,,,,1.0000,0,5.0,local-0\n"),
+        )
+        .unwrap();
+        CsvLog::truncate_after(&path, Some(1000)).unwrap();
+        let mut log = CsvLog::open(&path).unwrap();
+        log.write(&Row {
+            frame: 2000,
+            actor: "local-0".into(),
+            update_ms: Some(612.345),
+            ..Default::default()
+        })
+        .unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines[0], COLUMNS.join(","));
+        assert!(lines[1].ends_with("5.0,local-0,"), "{}", lines[1]);
+        assert!(lines[2].ends_with(",local-0,612.35"), "{}", lines[2]);
         assert!(lines.iter().all(|l| l.split(',').count() == COLUMNS.len()));
         std::fs::remove_dir_all(&dir).unwrap();
     }

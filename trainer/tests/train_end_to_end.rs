@@ -103,6 +103,16 @@ fn short_pixel_run_writes_every_artifact() {
         loss[1].is_finite(),
         "the second episode saw updates: {rows:?}"
     );
+    // The learner's update time: empty before the first update, positive after.
+    let update_ms = column(&h, &rows, "update_ms");
+    assert!(
+        update_ms[0].is_nan(),
+        "no update in the first episode: {rows:?}"
+    );
+    assert!(
+        update_ms[1] > 0.0,
+        "the second episode's update time: {rows:?}"
+    );
     let (h, rows) = read_csv(&dir.join("eval.csv"));
     assert_eq!(column(&h, &rows, "frame"), vec![0.0, 1200.0, 2400.0]);
     let c = checkpoint::load(&dir.join("checkpoint.d3rq")).unwrap();

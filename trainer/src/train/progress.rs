@@ -9,6 +9,7 @@ pub struct Progress {
     last_return: Option<f64>,
     last_eval: Option<f64>,
     fps: f64,
+    update_ms: Option<f64>,
 }
 
 impl Progress {
@@ -32,13 +33,18 @@ impl Progress {
             last_return: None,
             last_eval: None,
             fps: 0.0,
+            update_ms: None,
         }
     }
 
     fn refresh(&self) {
         let fmt = |v: Option<f64>| v.map(|x| format!("{x:.1}")).unwrap_or_else(|| "—".into());
+        let update = self
+            .update_ms
+            .map(|ms| format!(" | update {ms:.0} ms"))
+            .unwrap_or_default();
         self.bar.set_message(format!(
-            "{:.0} fps | return {} | eval {}",
+            "{:.0} fps{update} | return {} | eval {}",
             self.fps,
             fmt(self.last_return),
             fmt(self.last_eval)
@@ -50,10 +56,11 @@ impl Progress {
         self.bar.set_position(frame);
     }
 
-    /// After a training episode.
-    pub fn episode(&mut self, frame: u64, ret: f64, fps: f64) {
+    /// After a training episode (`update_ms`: the learner's mean update time over it).
+    pub fn episode(&mut self, frame: u64, ret: f64, fps: f64, update_ms: Option<f64>) {
         self.last_return = Some(ret);
         self.fps = fps;
+        self.update_ms = update_ms.or(self.update_ms);
         self.bar.set_position(frame);
         self.refresh();
     }

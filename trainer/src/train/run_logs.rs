@@ -17,29 +17,45 @@ use crate::run_dir::{CURVE_PNG, EVAL_CSV, EVAL_GIF, TRAIN_CSV};
 #[derive(Debug, Default, Clone)]
 pub struct MetricsAcc {
     sum: UpdateValues,
+    seconds: f64,
     count: u64,
 }
 
+/// The means over the updates of one training row (all `None` without updates).
+#[derive(Debug, Default, Clone, Copy, PartialEq)]
+pub struct UpdateMeans {
+    /// Mean critic loss.
+    pub critic_loss: Option<f64>,
+    /// Mean actor loss.
+    pub actor_loss: Option<f64>,
+    /// Mean Q(x_t, a_t).
+    pub mean_q: Option<f64>,
+    /// Mean wall milliseconds per update.
+    pub update_ms: Option<f64>,
+}
+
 impl MetricsAcc {
-    /// Adds one update's values.
-    pub fn add(&mut self, v: UpdateValues) {
+    /// Adds one update's values and the wall seconds it took.
+    pub fn add(&mut self, v: UpdateValues, seconds: f64) {
         self.sum.critic_loss += v.critic_loss;
         self.sum.actor_loss += v.actor_loss;
         self.sum.q_mean += v.q_mean;
+        self.seconds += seconds;
         self.count += 1;
     }
 
-    /// The means (`None` without updates), then resets.
-    pub fn take(&mut self) -> (Option<f64>, Option<f64>, Option<f64>) {
+    /// The means, then resets.
+    pub fn take(&mut self) -> UpdateMeans {
         let out = if self.count == 0 {
-            (None, None, None)
+            UpdateMeans::default()
         } else {
             let n = self.count as f64;
-            (
-                Some(self.sum.critic_loss / n),
-                Some(self.sum.actor_loss / n),
-                Some(self.sum.q_mean / n),
-            )
+            UpdateMeans {
+                critic_loss: Some(self.sum.critic_loss / n),
+                actor_loss: Some(self.sum.actor_loss / n),
+                mean_q: Some(self.sum.q_mean / n),
+                update_ms: Some(1000.0 * self.seconds / n),
+            }
         };
         *self = Self::default();
         out

@@ -304,10 +304,14 @@ impl Session {
     pub fn update(&mut self, prefetcher: &Prefetcher<Batch>) -> Result<(), TrainError> {
         let prepared = prefetcher.next()?;
         let std = self.schedule.value(self.position.counters.global_step);
+        let started = Instant::now();
         let stats = self.agent.update(&prepared.item, std)?;
+        // Reading the statistics waits for a CUDA update to finish, so the time is its own.
+        let values = stats.values()?;
+        let seconds = started.elapsed().as_secs_f64();
         self.position.sampler_rng = prepared.rng_after;
         self.position.counters.updates += 1;
-        self.metrics.add(stats.values()?);
+        self.metrics.add(values, seconds);
         Ok(())
     }
 
@@ -321,7 +325,7 @@ impl Session {
         actor: &str,
     ) -> Result<(), TrainError> {
         self.position.counters.global_episode += 1;
-        let (critic_loss, actor_loss, mean_q) = self.metrics.take();
+        let means = self.metrics.take();
         let frame = self.frame();
         let row = Row {
             frame,
@@ -331,16 +335,17 @@ impl Session {
             episode_length: length as f64,
             return_std: None,
             fps,
-            critic_loss,
-            actor_loss,
-            mean_q,
+            critic_loss: means.critic_loss,
+            actor_loss: means.actor_loss,
+            mean_q: means.mean_q,
             stddev: self.schedule.value(self.position.counters.global_step),
             updates: self.position.counters.updates,
             wall_s: self.wall(),
             actor: actor.to_string(),
+            update_ms: means.update_ms,
         };
         self.logs.train_row(&row)?;
-        self.progress.episode(frame, ret, fps);
+        self.progress.episode(frame, ret, fps, means.update_ms);
         Ok(())
     }
 
@@ -398,6 +403,7 @@ impl Session {
             updates: self.position.counters.updates,
             wall_s: self.wall(),
             actor: "learner".into(),
+            update_ms: None,
         };
         self.logs.eval_row(&row)?;
         self.position.last_eval_frame = Some(frame);
