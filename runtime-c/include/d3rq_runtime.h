@@ -19,6 +19,13 @@
 #define D3RQ_ERROR -1
 
 /*
+ A flag of `d3rq_policy_load_with`: store the dense layers' weights as bfloat16 (half the
+ bytes each call streams, f32 arithmetic; approximate, see the runtime README's "bf16
+ dense weights"). Refused for a graph the native engine does not run.
+ */
+#define D3RQ_LOAD_BF16_DENSE_WEIGHTS 1
+
+/*
  A loaded policy. Opaque to C; one per thread that acts (acting is not thread-safe on one
  handle, loading one handle per thread is).
  */
@@ -36,6 +43,15 @@ extern "C" {
  `path` is a NUL-terminated string; `task` is NULL or one.
  */
 struct D3rqPolicy *d3rq_policy_load(const char *path, const char *task);
+
+/*
+ `d3rq_policy_load` with options: `flags` is 0 or `D3RQ_LOAD_BF16_DENSE_WEIGHTS`; other
+ bits are refused. Returns NULL on failure.
+
+ # Safety
+ `path` is a NUL-terminated string; `task` is NULL or one.
+ */
+struct D3rqPolicy *d3rq_policy_load_with(const char *path, const char *task, uint32_t flags);
 
 /*
  Elements in one observation (0 if `policy` is NULL).

@@ -7,7 +7,7 @@
 //! Functions that fail return NULL or a negative code and leave a message for
 //! [`d3rq_last_error`] on the calling thread.
 
-use runtime::{LoadOptions, Policy};
+use runtime::{LoadOptions, Policy, WeightPrecision};
 use std::cell::RefCell;
 use std::ffi::{c_char, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -61,6 +61,11 @@ unsafe fn opt_str<'a>(p: *const c_char, what: &str) -> Result<Option<&'a str>, S
         .map_err(|_| format!("{what} is not valid UTF-8"))
 }
 
+/// A flag of `d3rq_policy_load_with`: store the dense layers' weights as bfloat16 (half the
+/// bytes each call streams, f32 arithmetic; approximate, see the runtime README's "bf16
+/// dense weights"). Refused for a graph the native engine does not run.
+pub const D3RQ_LOAD_BF16_DENSE_WEIGHTS: u32 = 1;
+
 /// Loads the ONNX policy at `path` (UTF-8). `task` may be NULL; when given, a policy whose
 /// metadata names another task is refused. Returns NULL on failure.
 ///
@@ -71,13 +76,39 @@ pub unsafe extern "C" fn d3rq_policy_load(
     path: *const c_char,
     task: *const c_char,
 ) -> *mut D3rqPolicy {
+    // SAFETY: forwarded from this function's contract.
+    unsafe { d3rq_policy_load_with(path, task, 0) }
+}
+
+/// `d3rq_policy_load` with options: `flags` is 0 or `D3RQ_LOAD_BF16_DENSE_WEIGHTS`; other
+/// bits are refused. Returns NULL on failure.
+///
+/// # Safety
+/// `path` is a NUL-terminated string; `task` is NULL or one.
+#[no_mangle]
+pub unsafe extern "C" fn d3rq_policy_load_with(
+    path: *const c_char,
+    task: *const c_char,
+    flags: u32,
+) -> *mut D3rqPolicy {
     guard(std::ptr::null_mut(), || {
         // SAFETY: forwarded from this function's contract.
         let path = unsafe { opt_str(path, "path") }?.ok_or("path is NULL")?;
         // SAFETY: as above.
         let task = unsafe { opt_str(task, "task") }?;
+        let unknown = flags & !D3RQ_LOAD_BF16_DENSE_WEIGHTS;
+        if unknown != 0 {
+            return Err(format!(
+                "unknown load flags {unknown:#x} (known: D3RQ_LOAD_BF16_DENSE_WEIGHTS = 1)"
+            ));
+        }
         let opts = LoadOptions {
             task: task.map(str::to_string),
+            dense_weights: if flags & D3RQ_LOAD_BF16_DENSE_WEIGHTS != 0 {
+                WeightPrecision::Bf16
+            } else {
+                WeightPrecision::F32
+            },
             ..LoadOptions::default()
         };
         let policy = Policy::load_with(path, &opts).map_err(|e| e.to_string())?;

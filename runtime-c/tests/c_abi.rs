@@ -178,3 +178,47 @@ fn two_threads_per_observation_act_as_one_and_bad_requests_are_refused() {
         d3rq_policy_free(two);
     }
 }
+
+#[test]
+fn bf16_dense_weights_load_through_the_flag_and_act_close_to_f32() {
+    use d3rq_runtime::*;
+    let model = std::ffi::CString::new(
+        crate_dir()
+            .join("../models/cartpole_balance_pixels.onnx")
+            .to_str()
+            .unwrap(),
+    )
+    .unwrap();
+    // SAFETY: valid NUL-terminated path, NULL task; the handles are used on this thread only,
+    // buffers have the lengths given, and each handle is freed once.
+    unsafe {
+        let f32_policy = d3rq_policy_load(model.as_ptr(), std::ptr::null());
+        let bf16 = d3rq_policy_load_with(
+            model.as_ptr(),
+            std::ptr::null(),
+            D3RQ_LOAD_BF16_DENSE_WEIGHTS,
+        );
+        assert!(!f32_policy.is_null() && !bf16.is_null());
+        let refused = d3rq_policy_load_with(model.as_ptr(), std::ptr::null(), 6);
+        assert!(refused.is_null());
+        let error = std::ffi::CStr::from_ptr(d3rq_last_error()).to_string_lossy();
+        assert!(error.contains("unknown load flags 0x6"), "{error}");
+        let n = d3rq_policy_obs_len(f32_policy);
+        let obs: Vec<u8> = (0..n).map(|i| (i * 37 % 251) as u8).collect();
+        let (mut a, mut b) = ([0f32; 1], [0f32; 1]);
+        assert_eq!(
+            d3rq_policy_act_u8(f32_policy, obs.as_ptr(), n, a.as_mut_ptr(), 1),
+            D3RQ_OK
+        );
+        assert_eq!(
+            d3rq_policy_act_u8(bf16, obs.as_ptr(), n, b.as_mut_ptr(), 1),
+            D3RQ_OK
+        );
+        assert!(
+            (a[0] - b[0]).abs() <= runtime::BF16_TOLERANCE,
+            "{a:?} {b:?}"
+        );
+        d3rq_policy_free(f32_policy);
+        d3rq_policy_free(bf16);
+    }
+}

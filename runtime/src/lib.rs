@@ -28,4 +28,7 @@ pub use contract::{ElemType, ObsKind, PolicyMetadata};
 pub use engine::kernels::Isa;
 pub use engine::EngineKind;
 pub use error::{Result, RuntimeError};
-pub use policy::{EngineChoice, LoadOptions, Obs, Policy, PolicyInfo, PolicyModel};
+pub use policy::{
+    EngineChoice, LoadOptions, Obs, Policy, PolicyInfo, PolicyModel, WeightPrecision,
+    BF16_TOLERANCE,
+};

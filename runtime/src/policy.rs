@@ -6,7 +6,9 @@ use crate::engine::compile;
 use crate::engine::kernels::{self, Isa};
 use crate::engine::program::InputSlot;
 use crate::engine::team::Team;
-use crate::engine::{outputs_agree, probe_observation, EngineKind, Program, TractEngine};
+use crate::engine::{
+    outputs_agree, outputs_close, probe_observation, EngineKind, Program, TractEngine,
+};
 use crate::error::{Result, RuntimeError};
 use crate::model_file::{self, format_dims, ModelFile};
 use std::path::{Path, PathBuf};
@@ -25,6 +27,35 @@ pub enum EngineChoice {
     Tract,
 }
 
+/// How the native engine stores the weights of dense layers ([`LoadOptions::dense_weights`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum WeightPrecision {
+    /// f32: the exact computation of the graph (the default).
+    #[default]
+    F32,
+    /// bfloat16 weights, f32 arithmetic and activations (opt-in, approximate). A batch-one
+    /// dense layer streams each weight once per call, so halving the bytes halves what bounds
+    /// its time; convolutions stay f32 (they are bound by arithmetic). Each weight is rounded
+    /// to 8 significant bits; the actions move by what the runtime README measures
+    /// ("bf16 dense weights"), and the load-time check against tract allows
+    /// [`BF16_TOLERANCE`]. Runs on any AVX-512 or AVX2 CPU (no bf16 instructions needed).
+    Bf16,
+}
+
+impl WeightPrecision {
+    /// `f32` or `bf16`.
+    pub fn name(self) -> &'static str {
+        match self {
+            WeightPrecision::F32 => "f32",
+            WeightPrecision::Bf16 => "bf16",
+        }
+    }
+}
+
+/// The largest difference from tract's f32 outputs (relative above 1) the load-time check
+/// accepts from a policy with bf16 dense weights.
+pub const BF16_TOLERANCE: f32 = 1e-2;
+
 /// Options for [`Policy::load_with`].
 #[derive(Debug, Clone)]
 pub struct LoadOptions {
@@ -39,6 +70,9 @@ pub struct LoadOptions {
     /// Run one observation through both engines at load and refuse the native program if
     /// they disagree (costs the tract optimisation at load; on by default).
     pub verify: bool,
+    /// How the native engine stores dense-layer weights. [`WeightPrecision::Bf16`] needs
+    /// the native engine: a graph it cannot run is refused rather than run in f32 on tract.
+    pub dense_weights: WeightPrecision,
 }
 
 impl Default for LoadOptions {
@@ -48,6 +82,7 @@ impl Default for LoadOptions {
             obs_kind: None,
             engine: EngineChoice::Auto,
             verify: true,
+            dense_weights: WeightPrecision::F32,
         }
     }
 }
@@ -89,6 +124,8 @@ pub struct PolicyInfo {
     pub native_unavailable: Option<String>,
     /// The native engine's kernel path (when it runs the policy).
     pub kernels: Option<Isa>,
+    /// How the dense layers' weights are stored (f32 on tract).
+    pub dense_weights: WeightPrecision,
     /// Why tract runs the graph unoptimised, when it runs it so (its optimiser changed the
     /// results on a test observation).
     pub tract_unoptimised: Option<String>,
@@ -602,10 +639,26 @@ impl PolicyModel {
         let action_dim = check_action_dim(&file, path, &signature, &engines)?;
 
         let Engines { isa, native, tract } = engines;
-        let (engine, native_unavailable, native) = match native {
+        let (engine, native_unavailable, mut native) = match native {
             Ok(prog) => (EngineKind::Native, None, Some(prog)),
             Err(why) => (EngineKind::Tract, Some(why), None),
         };
+        if opts.dense_weights == WeightPrecision::Bf16 {
+            match (&mut native, &native_unavailable) {
+                (Some(prog), _) => {
+                    prog.round_dense_weights_to_bf16();
+                }
+                (None, why) => {
+                    return Err(prepare_error(
+                        path,
+                        format!(
+                            "bf16 dense weights are a mode of the native engine, which does not run this graph ({}); load it with f32 weights",
+                            why.as_deref().unwrap_or("tract engine requested")
+                        ),
+                    ))
+                }
+            }
+        }
         let tract_unoptimised = match (&tract, engine) {
             (Some(t), EngineKind::Tract) => t.unoptimised().map(str::to_string),
             _ => None,
@@ -624,6 +677,11 @@ impl PolicyModel {
                 engine,
                 native_unavailable,
                 kernels: (engine == EngineKind::Native).then_some(isa),
+                dense_weights: if engine == EngineKind::Native {
+                    opts.dense_weights
+                } else {
+                    WeightPrecision::F32
+                },
                 tract_unoptimised,
             },
             native,
@@ -706,16 +764,25 @@ impl PolicyModel {
         let native = self.policy()?.act_unchecked(obs)?.to_vec();
         let reference = self.tract_policy_act(obs)?;
         // Agreement includes agreeing on non-finite values (a NaN model is refused at act).
-        let agree = outputs_agree(&native, &reference);
-        if !agree {
-            return Err(RuntimeError::Prepare {
-                path: self.info.path.clone(),
-                reason: format!(
-                    "the native engine disagrees with tract on a test observation (native {native:?}, tract {reference:?}); load with the tract engine and report this model"
-                ),
-            });
+        match self.info.dense_weights {
+            WeightPrecision::F32 if !outputs_agree(&native, &reference) => {
+                Err(RuntimeError::Prepare {
+                    path: self.info.path.clone(),
+                    reason: format!(
+                        "the native engine disagrees with tract on a test observation (native {native:?}, tract {reference:?}); load with the tract engine and report this model"
+                    ),
+                })
+            }
+            WeightPrecision::Bf16 if !outputs_close(&native, &reference, BF16_TOLERANCE) => {
+                Err(RuntimeError::Prepare {
+                    path: self.info.path.clone(),
+                    reason: format!(
+                        "with bf16 dense weights the outputs on a test observation move by more than {BF16_TOLERANCE} from f32 (bf16 {native:?}, tract f32 {reference:?}): this model needs f32 weights"
+                    ),
+                })
+            }
+            _ => Ok(()),
         }
-        Ok(())
     }
 
     fn tract_policy_act(self: &Arc<Self>, obs: Obs<'_>) -> Result<Vec<f32>> {

@@ -76,6 +76,25 @@ fn act_allocates_nothing_on_the_native_engine() {
         assert!(policy.act(&short).is_err());
         assert!(policy.act(r.obs(0)).is_ok());
 
+        // Nor with bf16 dense weights.
+        let opts = LoadOptions {
+            dense_weights: runtime::WeightPrecision::Bf16,
+            ..LoadOptions::default()
+        };
+        let mut bf16 = Policy::load_with(&r.model, &opts).unwrap();
+        bf16.act(r.obs(0)).unwrap();
+        let n = allocations_during(|| {
+            for i in 0..10 {
+                std::hint::black_box(bf16.act(r.obs(i % r.obs_count)).unwrap());
+            }
+        });
+        assert_eq!(
+            n,
+            0,
+            "{}: {n} allocations with bf16 weights",
+            r.model.display()
+        );
+
         // The counter works: tract's engine allocates its tensors on every call.
         let opts = LoadOptions {
             engine: EngineChoice::Tract,

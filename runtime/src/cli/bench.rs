@@ -45,6 +45,8 @@ struct Report {
     engine: String,
     /// The native engine's kernel path (`avx512`, `avx2`, `portable`); null on tract.
     kernels: Option<&'static str>,
+    /// How the dense layers' weights are stored (`f32`, `bf16`).
+    dense_weights: &'static str,
     runs: usize,
     p50_ms: f64,
     p90_ms: f64,
@@ -173,6 +175,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         model: args.model.model.display().to_string(),
         engine: policy.info().engine.to_string(),
         kernels: policy.info().kernels.map(|k| k.name()),
+        dense_weights: policy.info().dense_weights.name(),
         runs: s.runs,
         p50_ms: s.p50_ms,
         p90_ms: s.p90_ms,
@@ -192,12 +195,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .kernels
             .map(|k| format!(", {k} kernels"))
             .unwrap_or_default();
+        let weights = match report.dense_weights {
+            "f32" => String::new(),
+            w => format!(", {w} dense weights"),
+        };
         let on = match args.intra_threads {
             1 => "one thread".to_string(),
             n => format!("{n} threads per observation"),
         };
         println!(
-            "{} ({} engine{kernels}), one observation per call, {on}:",
+            "{} ({} engine{kernels}{weights}), one observation per call, {on}:",
             report.model, report.engine
         );
         print!(

@@ -8,7 +8,7 @@ pub mod run;
 
 use anyhow::Context;
 use clap::{Args as ClapArgs, ValueEnum};
-use runtime::{EngineChoice, LoadOptions, ObsKind, Policy};
+use runtime::{EngineChoice, LoadOptions, ObsKind, Policy, WeightPrecision};
 use std::path::PathBuf;
 
 /// How to load the model (shared by every subcommand).
@@ -29,6 +29,20 @@ pub struct ModelArgs {
     /// Skip the load-time cross-check of the native engine against tract.
     #[arg(long)]
     pub no_verify: bool,
+    /// How the native engine stores dense-layer weights: f32 (exact) or bf16 (half the
+    /// bytes per call, f32 arithmetic; approximate, opt-in: see the README's "bf16 dense
+    /// weights").
+    #[arg(long, value_enum, default_value_t = DenseWeightsArg::F32)]
+    pub dense_weights: DenseWeightsArg,
+}
+
+/// `--dense-weights`.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DenseWeightsArg {
+    /// f32, exact.
+    F32,
+    /// bfloat16 weights, f32 arithmetic.
+    Bf16,
 }
 
 /// `--obs-kind`.
@@ -66,6 +80,10 @@ impl ModelArgs {
                 EngineArg::Tract => EngineChoice::Tract,
             },
             verify: !self.no_verify && self.engine != EngineArg::Tract,
+            dense_weights: match self.dense_weights {
+                DenseWeightsArg::F32 => WeightPrecision::F32,
+                DenseWeightsArg::Bf16 => WeightPrecision::Bf16,
+            },
         };
         let policy = Policy::load_with(&self.model, &opts)
             .with_context(|| format!("loading {}", self.model.display()))?;

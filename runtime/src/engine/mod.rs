@@ -64,9 +64,14 @@ pub fn probe_observation(input_type: ElemType, len: usize) -> (Vec<u8>, Vec<f32>
 
 /// Whether two engines' outputs agree: equal, within 1e-4 (relative above 1), or both NaN.
 pub fn outputs_agree(a: &[f32], b: &[f32]) -> bool {
+    outputs_close(a, b, 1e-4)
+}
+
+/// Whether two outputs agree within `tol` (absolute, relative above 1), NaN with NaN.
+pub fn outputs_close(a: &[f32], b: &[f32], tol: f32) -> bool {
     a.len() == b.len()
         && a.iter().zip(b).all(|(x, y)| {
-            (x.is_nan() && y.is_nan()) || x == y || (x - y).abs() <= 1e-4 * y.abs().max(1.0)
+            (x.is_nan() && y.is_nan()) || x == y || (x - y).abs() <= tol * y.abs().max(1.0)
         })
 }
 

@@ -165,6 +165,22 @@ impl Program {
         Buffers::new(&self.buffer_sizes)
     }
 
+    /// Stores every dense layer's weights as bfloat16 ([`PackedDense::round_weights_to_bf16`]): half the
+    /// bytes per call, the arithmetic still f32. Returns how many layers changed.
+    pub fn round_dense_weights_to_bf16(&mut self) -> usize {
+        let mut changed = 0;
+        for (step, label) in self.steps.iter_mut().zip(&mut self.labels) {
+            if let Step::Dense { dense, .. } = step {
+                if !dense.is_bf16() {
+                    dense.round_weights_to_bf16();
+                    label.push_str(" (bf16 weights)");
+                    changed += 1;
+                }
+            }
+        }
+        changed
+    }
+
     /// Runs every step; `bytes` is the observation for a uint8 program (ignored otherwise:
     /// a float program's input was written to its buffer by the caller). Returns the output.
     pub fn run<'b>(&self, bufs: &'b mut Buffers, bytes: &[u8]) -> &'b [f32] {

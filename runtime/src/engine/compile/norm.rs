@@ -56,10 +56,12 @@ impl Compiler {
                     true
                 }
                 Some(Step::Dense { dense, .. })
-                    if dense.act == Activation::None && dense.n == channels =>
+                    if dense.act == Activation::None && dense.n == channels && !dense.is_bf16() =>
                 {
-                    for (row, a) in dense.weights.chunks_exact_mut(dense.k_pad).zip(&a) {
-                        row.iter_mut().for_each(|w| *w *= a);
+                    if let Some((weights, stride)) = dense.f32_rows_mut() {
+                        for (row, a) in weights.chunks_exact_mut(stride).zip(&a) {
+                            row.iter_mut().for_each(|w| *w *= a);
+                        }
                     }
                     for ((bias, a), b) in dense.bias.iter_mut().zip(&a).zip(&b) {
                         *bias = *bias * a + b;
