@@ -98,6 +98,8 @@ struct Output {
     mean_return: f64,
     realtime: RealtimeApplied,
     intra_threads: usize,
+    /// How the dense layers' weights are stored (`f32`, `bf16`).
+    dense_weights: &'static str,
     #[serde(flatten)]
     report: LoopReport,
 }
@@ -404,6 +406,7 @@ pub fn run(args: Args) -> Result<()> {
             mean_return,
             realtime: applied,
             intra_threads: args.intra_threads,
+            dense_weights: info.dense_weights.name(),
             report,
         };
         println!("{}", serde_json::to_string(&out)?);
@@ -419,7 +422,8 @@ pub fn run(args: Args) -> Result<()> {
         }
         println!("  mean return {mean_return:.1}");
         println!("  real-time settings: {}", applied.describe());
-        println!("  threads per observation: {}\n", args.intra_threads);
+        println!("  threads per observation: {}", args.intra_threads);
+        println!("  dense weights: {}\n", info.dense_weights.name());
         print!("{}", report.to_table());
     }
     Ok(())
