@@ -242,6 +242,25 @@ fn two_actors_keep_the_update_ratio() {
     assert!(rows.len() >= 4, "episodes from both actors: {}", rows.len());
     let frames = column(&h, &rows, "frame");
     assert!(frames.windows(2).all(|w| w[0] <= w[1]));
+    // Evaluations ran beside training: one from the start, one past each multiple of 3000
+    // frames (where the learner handed its weights over), the final weights last; each row
+    // is logged for the frame whose weights it evaluated.
+    let (h, rows) = read_csv(&dir.join("eval.csv"));
+    let eval_frames = column(&h, &rows, "frame");
+    assert_eq!(eval_frames.first(), Some(&0.0), "{eval_frames:?}");
+    assert_eq!(eval_frames.last(), Some(&6000.0), "{eval_frames:?}");
+    assert!(
+        eval_frames.windows(2).all(|w| w[0] < w[1]),
+        "{eval_frames:?}"
+    );
+    assert!(
+        eval_frames.iter().any(|&f| (3000.0..6000.0).contains(&f)),
+        "an evaluation between: {eval_frames:?}"
+    );
+    assert!(column(&h, &rows, "episode_return")
+        .iter()
+        .all(|r| r.is_finite()));
+    assert_eq!(c.last_eval_frame, Some(6000));
     std::fs::remove_dir_all(&runs).unwrap();
 }
 

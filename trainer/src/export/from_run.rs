@@ -100,7 +100,11 @@ pub fn load_source(
         Some(d) => d.to_path_buf(),
         None => path.parent().map(Path::to_path_buf).unwrap_or_default(),
     };
-    let last_eval_return = last_eval_return(&log_dir.join(EVAL_CSV), ckpt.state.last_eval_frame);
+    // The evaluation of these very weights when there is one: with evaluations beside
+    // training (`--actors N`), the one of the checkpoint's frame is logged after it.
+    let eval_csv = log_dir.join(EVAL_CSV);
+    let last_eval_return = last_eval_return(&eval_csv, Some(frames_trained))
+        .or_else(|| last_eval_return(&eval_csv, ckpt.state.last_eval_frame));
     let (obs_kind, obs_shape, frame_stack) = obs.contract_form();
     let metadata = PolicyMetadata {
         task: config.task.clone(),
@@ -162,8 +166,8 @@ fn copy_policy_weights(
     Ok(())
 }
 
-/// Mean return of the evaluation at `last_eval_frame` (the checkpoint's last one) in
-/// `eval_csv`; `None` when no evaluation ran before the checkpoint or the log lacks it.
+/// Mean return of the evaluation at `last_eval_frame` in `eval_csv`; `None` when there is
+/// no such frame or the log lacks it.
 fn last_eval_return(eval_csv: &Path, last_eval_frame: Option<u64>) -> Option<f64> {
     let frame = last_eval_frame?;
     CsvLog::read_returns(eval_csv)

@@ -2,7 +2,8 @@
 //! own environment (and renderer) and a CPU copy of the policy refreshed every
 //! `actor_sync_every` updates, commit whole episodes to one shared replay; the learner (this
 //! thread) keeps DrQ-v2's ratio — one update per `update_every_steps` agent steps counted over
-//! all actors — and evaluates and checkpoints. Actors that run ahead of the learner by more than
+//! all actors — and checkpoints; evaluations run beside it on a snapshot of the policy
+//! ([`crate::train::background_eval`]). Actors that run ahead of the learner by more than
 //! a small slack wait, so N actors buy frames/s where acting (physics, rendering) is the
 //! bottleneck, and the ratio holds whatever N is.
 //!
@@ -23,11 +24,12 @@ use tch::Device;
 use crate::agent::{AgentSpec, HostWeights, Policy};
 use crate::broker::{LearnerBroker, RunShape};
 use crate::config::Config;
-use crate::env::{make_actor_env, make_env};
+use crate::env::make_actor_env;
 use crate::replay::{Episode, Replay};
 use crate::rng::Rng;
 use crate::schedule::Schedule;
 use crate::train::acting::act_and_record;
+use crate::train::background_eval::BackgroundEval;
 use crate::train::error::TrainError;
 use crate::train::session::{Session, EVAL_STREAM};
 
@@ -275,7 +277,6 @@ fn ingest(s: &mut Session, remote: &mut Remote, shared: &Shared) -> Result<(), T
 /// Runs N local actors (and, with a broker, the remote ones) and the learner until
 /// `train_frames`.
 pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> {
-    let mut eval_env = make_env(s.config(), s.config().save_gif)?;
     let mut eval_seed = Some(s.env_seed(EVAL_STREAM));
     let shared = Arc::new(Shared {
         replay: Arc::clone(s.replay()),
@@ -293,6 +294,8 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
     let (tx, rx) = mpsc::channel();
     let mut cpu_spec = *s.agent().spec();
     cpu_spec.channels_last = false; // single observations: NCHW is as fast and simpler
+                                    // Evaluations run beside training, on a CPU copy of the policy.
+    let mut background = BackgroundEval::start(s.config(), cpu_spec, s.config().save_gif)?;
     let mut handles: Vec<JoinHandle<()>> = Vec::new();
     for index in 0..s.config().actors {
         let setup = ActorSetup {
@@ -349,8 +352,11 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
             let steps = shared.steps.load(Ordering::Relaxed).min(train_steps);
             s.set_steps(steps);
             s.progress().set_frame(s.frame());
-            if s.eval_due_crossing() {
-                s.evaluate(eval_env.as_mut(), eval_seed.take())?;
+            if let Some(done) = background.poll()? {
+                s.log_evaluation(done.point, done.result)?;
+            }
+            if !background.in_flight() && s.eval_due_crossing() {
+                s.start_background_eval(&mut background, eval_seed.take())?;
             }
             if s.checkpoint_if_due()? {
                 if let (Some(r), Some(cursor)) = (remote.as_mut(), s.broker_cursor()) {
@@ -425,6 +431,20 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
             }
         };
     }
+    if let Err(TrainError::Evaluation(message)) = result {
+        // The evaluation's env or policy failed: the learner and the replay are intact.
+        s.set_steps(shared.steps.load(Ordering::Relaxed));
+        return match s.checkpoint() {
+            Ok(()) => Err(TrainError::EvaluationStopped {
+                message,
+                frame: s.frame(),
+                dir: s.dir().to_path_buf(),
+            }),
+            Err(e) => Err(TrainError::Evaluation(format!(
+                "{message}; the checkpoint after it failed too: {e}"
+            ))),
+        };
+    }
     if let Err(TrainError::Actor { actor, message }) = result {
         // An actor's env failed (a worker that crashed or hangs): the learner and the replay
         // of whole episodes are intact, so keep them and let the run be resumed from here.
@@ -445,8 +465,11 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
     result?;
     handle(s, &rx, &shared)?;
     s.set_steps(shared.steps.load(Ordering::Relaxed));
-    s.final_eval(eval_env.as_mut(), eval_seed)?;
+    let final_eval = s.final_background_eval(&mut background, eval_seed);
+    background.finish();
+    // The weights are checkpointed whether or not their evaluation could run.
     s.checkpoint()?;
+    final_eval?;
     if let Some(mut r) = remote {
         r.broker.finish()?;
         let wall = loop_started.elapsed().as_secs_f64();

@@ -107,6 +107,23 @@ pub enum TrainError {
         /// The run directory.
         dir: std::path::PathBuf,
     },
+    /// The evaluation beside training failed (its environment or policy).
+    #[error("evaluation: {0}")]
+    Evaluation(String),
+    /// The evaluation beside training failed; the learner was checkpointed first.
+    #[error(
+        "evaluation: {message}\nThe run stopped with a checkpoint at frame {frame}; once the \
+         cause is fixed, continue it with `trainer train --resume {}`",
+        dir.display()
+    )]
+    EvaluationStopped {
+        /// Its error.
+        message: String,
+        /// The frame of the checkpoint written.
+        frame: u64,
+        /// The run directory.
+        dir: PathBuf,
+    },
     /// An actor thread failed.
     #[error("actor {actor}: {message}")]
     Actor {

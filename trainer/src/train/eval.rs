@@ -23,6 +23,24 @@ pub struct EvalResult {
     pub recording: Option<GifRecorder>,
 }
 
+/// Where the run was when an evaluation's weights were taken: what its `eval.csv` row says
+/// besides the returns (which may arrive later, from an evaluation beside training).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EvalPoint {
+    /// Frames so far.
+    pub frame: u64,
+    /// Agent steps so far.
+    pub step: u64,
+    /// Training episodes so far.
+    pub episode: u64,
+    /// Learner updates so far.
+    pub updates: u64,
+    /// Exploration σ at that step.
+    pub stddev: f64,
+    /// Training frames/s since the previous evaluation.
+    pub fps: f64,
+}
+
 /// Runs `episodes` episodes with the mean action. The first reset uses `first_seed` (`None`
 /// continues the env's generator). With `record`, the first episode's frames are returned.
 pub fn evaluate(

@@ -3,6 +3,7 @@
 //! synchronous loop for one actor, N actor threads otherwise; checkpoints and resume.
 
 pub(crate) mod acting;
+mod background_eval;
 mod clock;
 mod distributed;
 pub mod error;

@@ -19,9 +19,10 @@ use crate::replay::{Prefetcher, Replay, REPLAY_FILE};
 use crate::rng::Rng;
 use crate::run_dir::{self, Versions};
 use crate::schedule::Schedule;
+use crate::train::background_eval::BackgroundEval;
 use crate::train::clock::RunClock;
 use crate::train::error::TrainError;
-use crate::train::eval::evaluate;
+use crate::train::eval::{evaluate, EvalPoint, EvalResult};
 use crate::train::progress::Progress;
 use crate::train::replay_budget::{mem_available, ReplayBudget};
 use crate::train::run_logs::{MetricsAcc, RunLogs};
@@ -367,47 +368,79 @@ impl Session {
         }
     }
 
-    /// Evaluates the current policy on `env`, logs it, redraws the curve and the GIF.
+    /// Evaluates the current policy on `env` (on this thread), logs it, redraws the curve and
+    /// the GIF.
     pub fn evaluate(
         &mut self,
         env: &mut dyn AgentEnv,
         first_seed: Option<u32>,
     ) -> Result<(), TrainError> {
         let eval_start = Instant::now();
-        let mut result = evaluate(
+        let result = evaluate(
             &self.agent.policy,
             env,
             self.config.eval_episodes,
             first_seed,
             self.config.save_gif,
         )?;
-        if let Some(recording) = result.recording.take() {
-            self.logs.write_gif(recording);
-        }
+        let point = self.eval_point(eval_start.elapsed().as_secs_f64());
+        self.log_evaluation(point, result)
+    }
+
+    /// Hands the current weights to the evaluation beside training.
+    pub fn start_background_eval(
+        &mut self,
+        background: &mut BackgroundEval,
+        first_seed: Option<u32>,
+    ) -> Result<(), TrainError> {
+        let weights = self.agent.policy.host_weights()?;
+        // It overlaps training: no seconds to leave out of training frames/s.
+        let point = self.eval_point(0.0);
+        background.submit(point, weights, first_seed)
+    }
+
+    /// The run's position for an evaluation taken now that took `seconds` of training time.
+    fn eval_point(&mut self, seconds: f64) -> EvalPoint {
         let frame = self.frame();
-        let fps = self
-            .clock
-            .eval_done(frame, eval_start.elapsed().as_secs_f64());
-        let row = Row {
+        EvalPoint {
             frame,
             step: self.position.counters.global_step,
             episode: self.position.counters.global_episode,
+            updates: self.position.counters.updates,
+            stddev: self.schedule.value(self.position.counters.global_step),
+            fps: self.clock.eval_done(frame, seconds),
+        }
+    }
+
+    /// Logs an evaluation of the weights at `point`: its row, the GIF, the curve.
+    pub fn log_evaluation(
+        &mut self,
+        point: EvalPoint,
+        mut result: EvalResult,
+    ) -> Result<(), TrainError> {
+        if let Some(recording) = result.recording.take() {
+            self.logs.write_gif(recording);
+        }
+        let row = Row {
+            frame: point.frame,
+            step: point.step,
+            episode: point.episode,
             episode_return: result.mean,
             episode_length: result.mean_length,
             return_std: Some(result.std),
-            fps,
+            fps: point.fps,
             critic_loss: None,
             actor_loss: None,
             mean_q: None,
-            stddev: self.schedule.value(self.position.counters.global_step),
-            updates: self.position.counters.updates,
+            stddev: point.stddev,
+            updates: point.updates,
             wall_s: self.wall(),
             actor: "learner".into(),
             update_ms: None,
         };
         self.logs.eval_row(&row)?;
-        self.position.last_eval_frame = Some(frame);
-        self.progress.eval(frame, result.mean, result.std);
+        self.position.last_eval_frame = Some(point.frame);
+        self.progress.eval(point.frame, result.mean, result.std);
         if result.physics_errors > 0 {
             self.progress.note(&format!(
                 "warning: {} evaluation episode(s) ended early on a physics error",
@@ -432,6 +465,25 @@ impl Session {
     /// Seconds spent evaluating since the last call (excluded from training FPS).
     pub fn take_eval_seconds(&mut self) -> f64 {
         self.clock.take_eval_seconds()
+    }
+
+    /// With the evaluation beside training: waits for the one in flight, then evaluates the
+    /// final weights unless that frame was just evaluated.
+    pub fn final_background_eval(
+        &mut self,
+        background: &mut BackgroundEval,
+        first_seed: Option<u32>,
+    ) -> Result<(), TrainError> {
+        if let Some(done) = background.wait()? {
+            self.log_evaluation(done.point, done.result)?;
+        }
+        if self.position.last_eval_frame != Some(self.frame()) {
+            self.start_background_eval(background, first_seed)?;
+            if let Some(done) = background.wait()? {
+                self.log_evaluation(done.point, done.result)?;
+            }
+        }
+        Ok(())
     }
 
     /// Evaluates at the end of training unless that frame was just evaluated.
