@@ -294,7 +294,8 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
     let (tx, rx) = mpsc::channel();
     let mut cpu_spec = *s.agent().spec();
     cpu_spec.channels_last = false; // single observations: NCHW is as fast and simpler
-                                    // Evaluations run beside training, on a CPU copy of the policy.
+
+    // Evaluations run beside training, on a CPU copy of the policy.
     let mut background = BackgroundEval::start(s.config(), cpu_spec, s.config().save_gif)?;
     let mut handles: Vec<JoinHandle<()>> = Vec::new();
     for index in 0..s.config().actors {
