@@ -7,10 +7,10 @@
 //! The input's logical order can differ from its memory order (a flattened channels-last
 //! convolution output): rows are permuted at packing time, never the input at run time.
 //!
-//! Weights are f32, or (opt-in, [`PackedDense::round_weights_to_bf16`]) bfloat16: half the bytes to
-//! stream, widened to f32 in registers (a bf16 is the top half of an f32), so the arithmetic
-//! and the input stay f32 and only the weights are rounded (to 8 significant bits). No
-//! bf16 instructions are needed: any AVX-512 or AVX2 CPU runs it.
+//! Weights are f32, or (opt-in, [`PackedDense::round_weights_to_bf16`]) bfloat16: half the
+//! bytes to stream, widened to f32 in registers (a bf16 is the top half of an f32), so the
+//! arithmetic and the input stay f32 and only the weights are rounded (to 8 significant
+//! bits). No bf16 instructions are needed: any AVX-512 or AVX2 CPU runs it.
 
 use std::ops::Range;
 
