@@ -165,8 +165,9 @@ impl Program {
         Buffers::new(&self.buffer_sizes)
     }
 
-    /// Stores every dense layer's weights as bfloat16 ([`PackedDense::round_weights_to_bf16`]): half the
-    /// bytes per call, the arithmetic still f32. Returns how many layers changed.
+    /// Stores every dense layer's weights as bfloat16
+    /// ([`PackedDense::round_weights_to_bf16`]): half the bytes per call, the arithmetic
+    /// still f32. Returns how many layers changed.
     pub fn round_dense_weights_to_bf16(&mut self) -> usize {
         let mut changed = 0;
         for (step, label) in self.steps.iter_mut().zip(&mut self.labels) {
