@@ -7,12 +7,13 @@
 #   SEEDS="1 2 3 4 5" FRAMES=100000 trainer/bench/pixel_runs.sh /data/runs
 #
 # Environment: TASK (cartpole_balance), FRAMES (60000), SEEDS ("1"), CRITICS ("distributional
-# scalar"), DEVICE (auto), TRAINER (target/release/trainer), AT (table frames, default every
-# 20k), SEGMENT_MINUTES (0 = no limit: each run is stopped with SIGKILL after that long and the
-# next invocation resumes it from its last checkpoint and saved replay, so runs can share a busy
-# machine in slices). Runs go one after another: on a machine with spare cores, start several
-# invocations with different SEEDS. Prints each run directory, then the comparison table; the
-# plot is RUNS_DIR/TASK_compare.png, the table RUNS_DIR/TASK_compare.csv.
+# scalar"), ACTORS (1; with more, the update-to-data ratio stays DrQ-v2's and each run's files
+# are named `_aN`), DEVICE (auto), TRAINER (target/release/trainer), AT (table frames, default
+# every 20k), SEGMENT_MINUTES (0 = no limit: each run is stopped with SIGKILL after that long
+# and the next invocation resumes it from its last checkpoint and saved replay, so runs can
+# share a busy machine in slices). Runs go one after another: on a machine with spare cores,
+# start several invocations with different SEEDS. Prints each run directory, then the
+# comparison table; the plot is RUNS_DIR/TASK_compare.png, the table RUNS_DIR/TASK_compare.csv.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 runs=${1:-runs/pixels}
@@ -21,13 +22,16 @@ frames=${FRAMES:-60000}
 seeds=${SEEDS:-1}
 critics=${CRITICS:-distributional scalar}
 device=${DEVICE:-auto}
+actors=${ACTORS:-1}
 minutes=${SEGMENT_MINUTES:-0}
 trainer=${TRAINER:-target/release/trainer}
 mkdir -p "$runs"
 dirs=()
 for critic in $critics; do
   for seed in $seeds; do
-    marker="$runs/.${task}_${critic}_s$seed"
+    name="${task}_${critic}_s$seed"
+    [ "$actors" = 1 ] || name="${name}_a$actors"
+    marker="$runs/.$name"
     # A marker names the run to resume; one whose run stopped before its first checkpoint
     # has nothing to resume, so that run starts again.
     if [ -f "$marker" ] && [ ! -f "$(cat "$marker")/checkpoint.d3rq" ]; then
@@ -39,10 +43,10 @@ for critic in $critics; do
       # replay_capacity: 1e5 transitions hold 200k frames, the whole of these runs (sampling is
       # the same as with 1e6), and keep each saved replay to ~2 GB.
       args=(train --task "$task" --critic "$critic" --seed "$seed" --frames "$frames"
-            --device "$device" --runs-dir "$runs/$critic" --save-replay --no-progress
+            --device "$device" --actors "$actors" --runs-dir "$runs/$critic" --save-replay --no-progress
             --set checkpoint_every_frames=5000 --set replay_capacity=100000)
     fi
-    log="$runs/.${task}_${critic}_s$seed.log"
+    log="$runs/.$name.log"
     seen=0
     [ -f "$log" ] && seen=$(wc -l <"$log")
     if [ "$minutes" -gt 0 ]; then

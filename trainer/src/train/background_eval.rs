@@ -9,7 +9,6 @@
 //! run, so its episodes continue one seeded stream as the learner's evaluations did.
 
 use std::sync::mpsc::{self, Receiver, Sender};
-use std::sync::Arc;
 use std::thread::JoinHandle;
 
 use tch::Device;
@@ -23,7 +22,7 @@ use crate::train::eval::{evaluate, EvalPoint, EvalResult};
 /// What the learner asks for: the weights at `point`.
 struct Job {
     point: EvalPoint,
-    weights: Arc<HostWeights>,
+    weights: HostWeights,
     first_seed: Option<u32>,
 }
 
@@ -117,7 +116,7 @@ impl BackgroundEval {
         }
         let job = Job {
             point,
-            weights: Arc::new(weights),
+            weights,
             first_seed,
         };
         self.jobs
