@@ -78,6 +78,18 @@ size_t d3rq_policy_action_dim(const struct D3rqPolicy *policy);
 int32_t d3rq_policy_input_is_u8(const struct D3rqPolicy *policy);
 
 /*
+ One line saying how `policy` runs, for the embedder's log: the engine, the native
+ engine's kernel path, how the dense weights are stored, the threads per observation and,
+ when tract runs it, why; e.g. `engine native, kernels avx2, dense weights f32, 1 thread(s)
+ per observation`. Returns "" for NULL. The string stays valid until the next
+ `d3rq_policy_describe` or `d3rq_policy_free` of this handle.
+
+ # Safety
+ `policy` is NULL or a live handle used by no other thread meanwhile.
+ */
+const char *d3rq_policy_describe(struct D3rqPolicy *policy);
+
+/*
  Computes the action for one uint8 observation of `obs_len` bytes (C order, no batch
  dimension) into `action` (room for `action_len` floats). Returns 0, or -1 on error.
 

@@ -16,6 +16,8 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 /// handle, loading one handle per thread is).
 pub struct D3rqPolicy {
     policy: Policy,
+    /// The last line `d3rq_policy_describe` returned (kept so its pointer stays valid).
+    description: CString,
 }
 
 /// Success.
@@ -112,7 +114,10 @@ pub unsafe extern "C" fn d3rq_policy_load_with(
             ..LoadOptions::default()
         };
         let policy = Policy::load_with(path, &opts).map_err(|e| e.to_string())?;
-        Ok(Box::into_raw(Box::new(D3rqPolicy { policy })))
+        Ok(Box::into_raw(Box::new(D3rqPolicy {
+            policy,
+            description: CString::default(),
+        })))
     })
 }
 
@@ -147,6 +152,40 @@ pub unsafe extern "C" fn d3rq_policy_input_is_u8(policy: *const D3rqPolicy) -> i
         Some(p) => i32::from(p.policy.info().input_type == runtime::ElemType::U8),
         None => -1,
     }
+}
+
+/// One line saying how `policy` runs, for the embedder's log: the engine, the native
+/// engine's kernel path, how the dense weights are stored, the threads per observation and,
+/// when tract runs it, why; e.g. `engine native, kernels avx2, dense weights f32, 1 thread(s)
+/// per observation`. Returns "" for NULL. The string stays valid until the next
+/// `d3rq_policy_describe` or `d3rq_policy_free` of this handle.
+///
+/// # Safety
+/// `policy` is NULL or a live handle used by no other thread meanwhile.
+#[no_mangle]
+pub unsafe extern "C" fn d3rq_policy_describe(policy: *mut D3rqPolicy) -> *const c_char {
+    guard(c"".as_ptr(), || {
+        // SAFETY: NULL or live and not used by another thread, per the contract.
+        let Some(p) = (unsafe { policy.as_mut() }) else {
+            return Ok(c"".as_ptr());
+        };
+        let info = p.policy.info();
+        let mut line = format!("engine {}", info.engine);
+        if let Some(isa) = info.kernels {
+            line += &format!(", kernels {}", isa.name());
+        }
+        line += &format!(
+            ", dense weights {}, {} thread(s) per observation",
+            info.dense_weights.name(),
+            p.policy.intra_threads()
+        );
+        if let Some(why) = &info.native_unavailable {
+            line += &format!(" (not the native engine: {why})");
+        }
+        line.retain(|c| c != '\0');
+        p.description = CString::new(line).unwrap_or_default();
+        Ok(p.description.as_ptr())
+    })
 }
 
 /// # Safety

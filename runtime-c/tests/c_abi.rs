@@ -109,6 +109,10 @@ fn c_program_reproduces_onnxruntime() {
             run.status
         );
         assert!(stdout.contains("max abs difference"), "{stdout}");
+        assert!(
+            stdout.contains(": engine "),
+            "the description line: {stdout}"
+        );
     }
     // The comparison can fail: a tolerance of zero with a deliberately wrong expectation file
     // (the other model's outputs) must be reported as a mismatch, exit code 1.
@@ -161,6 +165,8 @@ fn two_threads_per_observation_act_as_one_and_bad_requests_are_refused() {
         let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
         if cpus >= 2 {
             assert_eq!(d3rq_policy_set_intra_threads(two, 2), D3RQ_OK);
+            let line = std::ffi::CStr::from_ptr(d3rq_policy_describe(two)).to_string_lossy();
+            assert!(line.ends_with(", 2 thread(s) per observation"), "{line}");
         }
         let n = d3rq_policy_obs_len(one);
         let obs: Vec<u8> = (0..n).map(|i| (i * 37 % 251) as u8).collect();
@@ -180,7 +186,7 @@ fn two_threads_per_observation_act_as_one_and_bad_requests_are_refused() {
 }
 
 #[test]
-fn bf16_dense_weights_load_through_the_flag_and_act_close_to_f32() {
+fn bf16_dense_weights_load_through_the_flag_act_close_to_f32_and_are_described() {
     use d3rq_runtime::*;
     let model = std::ffi::CString::new(
         crate_dir()
@@ -218,6 +224,19 @@ fn bf16_dense_weights_load_through_the_flag_and_act_close_to_f32() {
             (a[0] - b[0]).abs() <= runtime::BF16_TOLERANCE,
             "{a:?} {b:?}"
         );
+        let describe = |p| {
+            std::ffi::CStr::from_ptr(d3rq_policy_describe(p))
+                .to_string_lossy()
+                .into_owned()
+        };
+        let (f32_line, bf16_line) = (describe(f32_policy), describe(bf16));
+        assert!(
+            f32_line.starts_with("engine native, kernels ")
+                && f32_line.ends_with(", dense weights f32, 1 thread(s) per observation"),
+            "{f32_line}"
+        );
+        assert!(bf16_line.contains(", dense weights bf16, "), "{bf16_line}");
+        assert_eq!(describe(std::ptr::null_mut()), "");
         d3rq_policy_free(f32_policy);
         d3rq_policy_free(bf16);
     }

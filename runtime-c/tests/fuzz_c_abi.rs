@@ -163,6 +163,9 @@ fn run_calls(files: &Files, bytes: &[u8]) -> Outcome {
                     (5, 1, 0)
                 };
                 assert_eq!((n, d, t), want);
+                // SAFETY: handle is NULL or live, and used by this thread only.
+                let line = unsafe { CStr::from_ptr(d3rq_policy_describe(handle)) };
+                assert_eq!(line.is_empty(), handle.is_null(), "{line:?}");
             }
             4 if !handles.is_empty() => {
                 let h = handles.swap_remove(a as usize % handles.len());

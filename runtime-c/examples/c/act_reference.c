@@ -49,6 +49,7 @@ int main(int argc, char **argv) {
     size_t obs_len = d3rq_policy_obs_len(policy);
     size_t act_dim = d3rq_policy_action_dim(policy);
     int is_u8 = d3rq_policy_input_is_u8(policy);
+    printf("%s: %s\n", argv[1], d3rq_policy_describe(policy));
 
     size_t obs_bytes, exp_bytes;
     unsigned char *obs = read_file(argv[2], &obs_bytes);
