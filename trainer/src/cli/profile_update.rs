@@ -13,7 +13,7 @@ use clap::Args;
 use tch::{Device, Kind, Tensor};
 
 use trainer::agent::{Agent, AgentSpec, UPDATE_PHASES};
-use trainer::config::{Config, UserLayers};
+use trainer::config::{cpu_has_native_bf16, Config, UserLayers};
 use trainer::device;
 use trainer::nets::layers::to_channels_last;
 
@@ -209,25 +209,33 @@ fn layers(spec: AgentSpec, args: &ProfileArgs, device: Device) -> Vec<Row> {
 }
 
 /// This machine's matmul throughput in f32 and bf16 (2048³), the yardstick for the layers.
+/// Where the CPU has no native bf16, libtorch emulates it at well under 1 GFLOP/s (measured on
+/// an AVX2-only CPU: one 2048³ bf16 matmul took 62 s), so bf16 is measured there at 512³.
 fn peaks(args: &ProfileArgs, device: Device) -> Vec<Row> {
-    let n = 2048i64;
-    let gflop = 2.0 * (n * n * n) as f64 / 1e9;
-    [(Kind::Float, "f32"), (Kind::BFloat16, "bf16")]
-        .into_iter()
-        .map(|(kind, name)| {
-            let a = Tensor::randn([n, n], (kind, device));
-            let b = Tensor::randn([n, n], (kind, device));
-            let ms = time_ms(args.updates, device, || {
-                let _ = a.matmul(&b);
-            });
-            Row {
-                table: "peak",
-                name: format!("matmul {name} {n}×{n}×{n}"),
-                ms,
-                gflop: Some(gflop),
-            }
-        })
-        .collect()
+    let bf16_n = if device == Device::Cpu && !cpu_has_native_bf16() {
+        512
+    } else {
+        2048
+    };
+    [
+        (Kind::Float, "f32", 2048i64),
+        (Kind::BFloat16, "bf16", bf16_n),
+    ]
+    .into_iter()
+    .map(|(kind, name, n)| {
+        let a = Tensor::randn([n, n], (kind, device));
+        let b = Tensor::randn([n, n], (kind, device));
+        let ms = time_ms(args.updates, device, || {
+            let _ = a.matmul(&b);
+        });
+        Row {
+            table: "peak",
+            name: format!("matmul {name} {n}×{n}×{n}"),
+            ms,
+            gflop: Some(2.0 * (n * n * n) as f64 / 1e9),
+        }
+    })
+    .collect()
 }
 
 fn gflops(r: &Row) -> Option<f64> {
