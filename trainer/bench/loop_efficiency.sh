@@ -10,8 +10,8 @@
 # only comparable between runs on a quiet machine.
 #
 # Usage: trainer/bench/loop_efficiency.sh [--from FRAME] [--to FRAME] RUN_DIR...
-# (defaults: from the end of the seed phase to the last row). Prints one Markdown table row
-# per run.
+# (defaults: from the first row at or past the seed phase to the last row). Prints one
+# Markdown table row per run.
 set -euo pipefail
 from="" to=""
 while [[ $# -gt 0 ]]; do
@@ -41,13 +41,16 @@ for dir in "$@"; do
   }
   repeat=$(setting "$config" action_repeat) every=$(setting "$config" update_every_steps)
   seed=$(setting "$config" seed_frames) actors=$(setting "$config" actors)
-  awk -F, -v from="${from:-$seed}" -v to="${to:-1e18}" -v fpu="$((repeat * every))" \
-      -v run="$dir" -v actors="$actors" '
+  # By default the stretch starts at the first row at or past the seed phase: the episodes
+  # that row ends were collected (mostly) without updates, so they belong to the seed phase.
+  awk -F, -v from="${from:-$seed}" -v explicit="${from:+1}" -v to="${to:-1e18}" \
+      -v fpu="$((repeat * every))" -v run="$dir" -v actors="$actors" '
     NR == 1 { for (i = 1; i <= NF; i++) col[$i] = i; next }
     {
       frame = $col["frame"]; wall = $col["wall_s"]; upd = $col["updates"]
       ms = $col["update_ms"]
-      if (frame <= from) { f0 = frame; w0 = wall; u0 = upd; started = 1; next }
+      if (explicit == "" && frame >= from && seed_end == "") seed_end = frame
+      if (frame <= from || frame == seed_end) { f0 = frame; w0 = wall; u0 = upd; started = 1; next }
       if (frame > to || !started) next
       if (ms != "") { weighted += ms * (upd - u_prev_or(u0)); n += upd - u_prev_or(u0) }
       last_u = upd; f1 = frame; w1 = wall
