@@ -134,16 +134,16 @@ fn c_program_reproduces_onnxruntime() {
     let _ = std::fs::remove_dir_all(&tmp);
 }
 
+/// The shipped pixel policy's path, for the C functions.
+fn shipped_pixel_policy() -> std::ffi::CString {
+    let path = crate_dir().join("../models/cartpole_balance_pixels.onnx");
+    std::ffi::CString::new(path.to_str().unwrap()).unwrap()
+}
+
 #[test]
 fn two_threads_per_observation_act_as_one_and_bad_requests_are_refused() {
     use d3rq_runtime::*;
-    let model = std::ffi::CString::new(
-        crate_dir()
-            .join("../models/cartpole_balance_pixels.onnx")
-            .to_str()
-            .unwrap(),
-    )
-    .unwrap();
+    let model = shipped_pixel_policy();
     // SAFETY: valid NUL-terminated path, NULL task; the handles are used on this thread only,
     // buffers have the lengths given, and each handle is freed once.
     unsafe {
@@ -188,13 +188,7 @@ fn two_threads_per_observation_act_as_one_and_bad_requests_are_refused() {
 #[test]
 fn bf16_dense_weights_load_through_the_flag_act_close_to_f32_and_are_described() {
     use d3rq_runtime::*;
-    let model = std::ffi::CString::new(
-        crate_dir()
-            .join("../models/cartpole_balance_pixels.onnx")
-            .to_str()
-            .unwrap(),
-    )
-    .unwrap();
+    let model = shipped_pixel_policy();
     // SAFETY: valid NUL-terminated path, NULL task; the handles are used on this thread only,
     // buffers have the lengths given, and each handle is freed once.
     unsafe {
