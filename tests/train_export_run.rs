@@ -51,6 +51,7 @@ fn trained_policy_exports_and_drives_the_simulator_in_the_runtime() {
         resume: None,
         progress: false,
         broker: None,
+        stop: Default::default(),
     })
     .expect("a short state run trains");
 

@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Benchmark runs of issue item 9 (not CI): state-mode cartpole_swingup for 200k frames with the
 # distributional critic and, beside it, the scalar DrQ-v2 critic; D3RQ.md's defaults otherwise.
-# Each run is resumable: SEGMENT_MINUTES (default 0 = no limit) stops it after that long with a
-# SIGKILL (checkpoints are atomic) and the next invocation resumes it, so the runs can
-# share a busy machine in slices. --save-replay keeps the replay across slices.
+# Each run is resumable: SEGMENT_MINUTES (default 0 = no limit) stops it after that long with
+# SIGTERM (it checkpoints where it is and exits; SIGKILL 10 minutes later if it has not) and
+# the next invocation resumes it, so the runs can share a busy machine in slices.
+# --save-replay keeps the replay across slices.
 # Usage: trainer/bench/learning_runs.sh [RUNS_DIR]     (prints each run directory)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -21,7 +22,7 @@ for critic in distributional scalar; do
   fi
   if [ "$minutes" -gt 0 ]; then
     mkdir -p "$runs"
-    timeout -s KILL "${minutes}m" "$trainer" "${args[@]}" > "$runs/.last_$critic.out" || true
+    timeout -s TERM -k 10m "${minutes}m" "$trainer" "${args[@]}" > "$runs/.last_$critic.out" || true
   else
     mkdir -p "$runs"
     "$trainer" "${args[@]}" > "$runs/.last_$critic.out"

@@ -9,9 +9,10 @@
 # Environment: TASK (cartpole_balance), FRAMES (60000), SEEDS ("1"), CRITICS ("distributional
 # scalar"), ACTORS (1; with more, the update-to-data ratio stays DrQ-v2's and each run's files
 # are named `_aN`), DEVICE (auto), TRAINER (target/release/trainer), AT (table frames, default
-# every 20k), SEGMENT_MINUTES (0 = no limit: each run is stopped with SIGKILL after that long
-# and the next invocation resumes it from its last checkpoint and saved replay, so runs can
-# share a busy machine in slices). Runs go one after another: on a machine with spare cores,
+# every 20k), SEGMENT_MINUTES (0 = no limit: each run is sent SIGTERM after that long, on which
+# it checkpoints where it is and exits (SIGKILL 10 minutes later if it has not), and the next
+# invocation resumes it from that checkpoint and saved replay, so runs can share a busy
+# machine in slices). Runs go one after another: on a machine with spare cores,
 # start several invocations with different SEEDS. Prints each run directory, then the
 # comparison table; the plot is RUNS_DIR/TASK_compare.png, the table RUNS_DIR/TASK_compare.csv.
 set -euo pipefail
@@ -50,7 +51,7 @@ for critic in $critics; do
     seen=0
     [ -f "$log" ] && seen=$(wc -l <"$log")
     if [ "$minutes" -gt 0 ]; then
-      timeout -s KILL "${minutes}m" "$trainer" "${args[@]}" >>"$log" 2>&1 &
+      timeout -s TERM -k 10m "${minutes}m" "$trainer" "${args[@]}" >>"$log" 2>&1 &
     else
       "$trainer" "${args[@]}" >>"$log" 2>&1 &
     fi
@@ -64,7 +65,8 @@ for critic in $critics; do
     done
     status=0
     wait "$pid" || status=$?
-    # SIGKILL from the segment timeout is expected; any other failure stops the script.
+    # The segment's end (timeout: 124, or 137 after the SIGKILL) is expected; any other failure
+    # stops the script.
     if [ "$minutes" -gt 0 ]; then
       [ "$status" -eq 0 ] || [ "$status" -eq 137 ] || [ "$status" -eq 124 ] || exit "$status"
     else

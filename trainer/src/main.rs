@@ -101,6 +101,7 @@ fn main() -> Result<()> {
         Command::PrecisionCheck(args) => cli::precision_check::run(args)?,
         // stdout carries the protocol: nothing else may print to it.
         Command::EnvWorker => {
+            cli::stop_signals::ignore_in_env_worker();
             dmc::worker::serve(std::io::stdin().lock(), std::io::stdout().lock())?
         }
     }

@@ -8,4 +8,5 @@ pub mod config_args;
 pub mod export_cmd;
 pub mod precision_check;
 pub mod profile_update;
+pub mod stop_signals;
 pub mod train_cmd;

@@ -6,8 +6,9 @@ use anyhow::{Context, Result};
 use clap::Args;
 
 use super::config_args::ConfigArgs;
+use super::stop_signals;
 use trainer::config::Config;
-use trainer::train::{run_config, train, TrainOptions};
+use trainer::train::{run_config, train, StopRequest, TrainError, TrainOptions};
 
 /// Options of `trainer train`.
 #[derive(Debug, Args)]
@@ -28,7 +29,8 @@ pub struct TrainArgs {
     broker: Option<String>,
 }
 
-/// Runs training and prints the run directory.
+/// Runs training and prints the run directory; stopped by a signal, it says how to resume
+/// and exits with 128 + the signal's number.
 pub fn run(args: TrainArgs) -> Result<()> {
     let config = match &args.resume {
         None => Config::resolve(&args.config.layers())?,
@@ -41,13 +43,22 @@ pub fn run(args: TrainArgs) -> Result<()> {
             config
         }
     };
+    let stop = StopRequest::new();
+    stop_signals::install(&stop)?;
     let options = TrainOptions {
         config,
         resume: args.resume.clone(),
         progress: !args.no_progress,
         broker: args.broker.clone(),
+        stop,
     };
-    let dir = train(&options).context("training failed")?;
+    let result = train(&options);
+    if let Err(e @ TrainError::Stopped { dir, .. }) = &result {
+        eprintln!("{e}");
+        println!("{}", dir.display());
+        std::process::exit(stop_signals::exit_status().unwrap_or(1));
+    }
+    let dir = result.context("training failed")?;
     println!("{}", dir.display());
     Ok(())
 }

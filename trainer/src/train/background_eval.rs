@@ -162,19 +162,20 @@ impl BackgroundEval {
     }
 
     /// Ends the thread (after the job it is running, if any) and waits for it.
-    pub fn finish(mut self) {
-        self.jobs = None;
-        if let Some(h) = self.handle.take() {
-            let _ = h.join();
-        }
+    pub fn finish(self) {
+        drop(self);
     }
 }
 
 impl Drop for BackgroundEval {
     fn drop(&mut self) {
-        // Closing the job channel ends the thread once it is idle; an error path does not wait
-        // for an evaluation in flight.
+        // Closing the job channel ends the thread once it is idle. It is waited for, on error
+        // paths too (at most one evaluation): a process that exits while the thread renders
+        // hangs in OSMesa's exit handler, which joins llvmpipe's threads mid-frame.
         self.jobs = None;
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
     }
 }
 

@@ -12,6 +12,10 @@
 //! start an episode only while the steps received are below the learner's bound plus one
 //! episode, so a remote actor is at most two episodes ahead of the ratio (the one it may start
 //! and the one in flight); updates wait for data as with local actors.
+//!
+//! A stop request ([`crate::train::stop`]) ends the learner's loop at its next turn; the local
+//! actors end at their next step and hand back their episodes in progress, which go into the
+//! replay cut short before the checkpoint. Remote actors wait for the resumed learner.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, Sender};
@@ -32,6 +36,7 @@ use crate::train::acting::act_and_record;
 use crate::train::background_eval::BackgroundEval;
 use crate::train::error::TrainError;
 use crate::train::session::{Session, EVAL_STREAM};
+use crate::train::stop::StopRequest;
 
 /// Policy weights published by the learner.
 struct Board {
@@ -76,11 +81,13 @@ struct ActorSetup {
     train_steps: u64,
 }
 
+/// Acts until the run stops; returns the episode in progress then (for a stop request: see
+/// [`run`]).
 fn actor_loop(
     setup: ActorSetup,
     shared: Arc<Shared>,
     tx: Sender<ActorMessage>,
-) -> Result<(), TrainError> {
+) -> Result<Episode, TrainError> {
     // One intra-op thread per actor: the learner's pool keeps the rest.
     tch::set_num_threads(1);
     let mut env = make_actor_env(&setup.config)?;
@@ -141,7 +148,7 @@ fn actor_loop(
             (ret, started) = (0.0, Instant::now());
         }
     }
-    Ok(())
+    Ok(episode)
 }
 
 fn publish(shared: &Shared, policy: &Policy) -> Result<(), TrainError> {
@@ -275,8 +282,13 @@ fn ingest(s: &mut Session, remote: &mut Remote, shared: &Shared) -> Result<(), T
 }
 
 /// Runs N local actors (and, with a broker, the remote ones) and the learner until
-/// `train_frames`.
-pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> {
+/// `train_frames`, or until `stop` is requested (then: a checkpoint and
+/// [`TrainError::Stopped`]).
+pub fn run(
+    s: &mut Session,
+    broker_url: Option<&str>,
+    stop: &StopRequest,
+) -> Result<(), TrainError> {
     let mut eval_seed = Some(s.env_seed(EVAL_STREAM));
     let shared = Arc::new(Shared {
         replay: Arc::clone(s.replay()),
@@ -297,7 +309,7 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
 
     // Evaluations run beside training, on a CPU copy of the policy.
     let mut background = BackgroundEval::start(s.config(), cpu_spec, s.config().save_gif)?;
-    let mut handles: Vec<JoinHandle<()>> = Vec::new();
+    let mut handles: Vec<JoinHandle<Option<Episode>>> = Vec::new();
     for index in 0..s.config().actors {
         let setup = ActorSetup {
             index,
@@ -313,9 +325,11 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
         let tx = tx.clone();
         let handle = std::thread::Builder::new()
             .name(format!("actor-{index}"))
-            .spawn(move || {
-                if let Err(e) = actor_loop(setup, shared, tx.clone()) {
+            .spawn(move || match actor_loop(setup, shared, tx.clone()) {
+                Ok(in_progress) => Some(in_progress),
+                Err(e) => {
                     let _ = tx.send(ActorMessage::Failed(index, e.to_string()));
+                    None
                 }
             })
             .map_err(|e| TrainError::Actor {
@@ -337,7 +351,8 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
     };
     let prefetcher = s.prefetcher();
     let loop_started = Instant::now();
-    let result = (|| -> Result<(), TrainError> {
+    // Ok(true): stopped on request.
+    let result = (|| -> Result<bool, TrainError> {
         let mut since_publish = 0u64;
         // The step at which updates became possible (the seed steps' end, or after a resume
         // the replay's refill): the ratio counts from there, so nothing is owed in a burst.
@@ -346,6 +361,9 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
         // Steps the actors may run beyond the learner's ratio before waiting.
         let slack = every * s.config().actors as u64;
         loop {
+            if stop.is_requested() {
+                return Ok(true);
+            }
             if let Some(r) = remote.as_mut() {
                 ingest(s, r, &shared)?;
             }
@@ -411,12 +429,13 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
                 std::thread::sleep(Duration::from_micros(500));
             }
         }
-        Ok(())
+        Ok(false)
     })();
     shared.stop.store(true, Ordering::Relaxed);
-    for h in handles {
-        let _ = h.join();
-    }
+    let in_progress: Vec<Episode> = handles
+        .into_iter()
+        .filter_map(|h| h.join().ok().flatten())
+        .collect();
     if let Err(TrainError::Broker(e)) = result {
         // The broker stayed unreachable: keep what was learnt, as for a failed actor.
         s.set_steps(shared.steps.load(Ordering::Relaxed));
@@ -463,7 +482,9 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
             }),
         };
     }
-    result?;
+    if result? {
+        return stop_here(s, &rx, &shared, &in_progress, background, remote.as_mut());
+    }
     handle(s, &rx, &shared)?;
     s.set_steps(shared.steps.load(Ordering::Relaxed));
     let final_eval = s.final_background_eval(&mut background, eval_seed);
@@ -488,4 +509,52 @@ pub fn run(s: &mut Session, broker_url: Option<&str>) -> Result<(), TrainError> 
     s.join_gif_writer();
     s.progress().finish();
     Ok(())
+}
+
+/// Ends a run asked to stop, its actors joined: logs the episodes they finished, puts those in
+/// progress into the replay cut short (each step counted is then in the replay), waits for an
+/// evaluation in flight and logs it, and checkpoints.
+fn stop_here(
+    s: &mut Session,
+    rx: &Receiver<ActorMessage>,
+    shared: &Shared,
+    in_progress: &[Episode],
+    mut background: BackgroundEval,
+    remote: Option<&mut Remote>,
+) -> Result<(), TrainError> {
+    handle(s, rx, shared)?;
+    {
+        let mut replay = s
+            .replay()
+            .write()
+            .map_err(|_| crate::replay::PrefetchError::Poisoned)?;
+        for episode in in_progress.iter().filter(|e| !e.is_empty()) {
+            replay.add_episode(episode)?;
+        }
+    }
+    let train_steps = s.config().train_steps();
+    s.set_steps(shared.steps.load(Ordering::Relaxed).min(train_steps));
+    if background.in_flight() {
+        s.progress()
+            .note("waiting for the evaluation in flight to finish");
+    }
+    match background.wait() {
+        Ok(Some(done)) => s.log_evaluation(done.point, done.result)?,
+        Ok(None) => {}
+        // The weights are checkpointed all the same; the resumed run evaluates at once.
+        Err(e) => s.progress().note(&format!("warning: {e}")),
+    }
+    background.finish();
+    s.checkpoint()?;
+    let broker = remote.is_some();
+    if let (Some(r), Some(cursor)) = (remote, s.broker_cursor()) {
+        r.broker.trim_to(cursor)?;
+    }
+    s.join_gif_writer();
+    s.progress().finish();
+    Err(TrainError::Stopped {
+        frame: s.frame(),
+        dir: s.dir().to_path_buf(),
+        broker,
+    })
 }

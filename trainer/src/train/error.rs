@@ -124,6 +124,22 @@ pub enum TrainError {
         /// The run directory.
         dir: PathBuf,
     },
+    /// The run was asked to stop ([`crate::train::StopRequest`]: Ctrl-C, SIGTERM) and did,
+    /// with a checkpoint of where it was.
+    #[error(
+        "stopped on request at frame {frame}, with a checkpoint of everything so far; continue \
+         with `trainer train --resume {}{}`",
+        dir.display(),
+        if *broker { " --broker URL" } else { "" }
+    )]
+    Stopped {
+        /// The frame of the checkpoint written.
+        frame: u64,
+        /// The run directory.
+        dir: PathBuf,
+        /// The run took episodes from a broker (the resume needs `--broker` again).
+        broker: bool,
+    },
     /// An actor thread failed.
     #[error("actor {actor}: {message}")]
     Actor {

@@ -12,12 +12,14 @@ mod progress;
 mod replay_budget;
 mod run_logs;
 pub mod session;
+pub mod stop;
 mod sync_loop;
 
 use std::path::{Path, PathBuf};
 
 pub use error::TrainError;
 pub use session::Session;
+pub use stop::StopRequest;
 
 use crate::config::Config;
 use crate::env::make_env;
@@ -33,6 +35,9 @@ pub struct TrainOptions {
     pub progress: bool,
     /// Redis URL of a broker through which remote actors (`trainer actor`) feed the run.
     pub broker: Option<String>,
+    /// Set it (from a signal handler, another thread) to end the run at its next step with a
+    /// checkpoint: [`train`] then returns [`TrainError::Stopped`].
+    pub stop: StopRequest,
 }
 
 /// Trains; returns the run directory.
@@ -57,10 +62,10 @@ pub fn train(options: &TrainOptions) -> Result<PathBuf, TrainError> {
         options.progress,
     )?;
     if config.actors == 1 && options.broker.is_none() {
-        sync_loop::run(&mut session, probe)?;
+        sync_loop::run(&mut session, probe, &options.stop)?;
     } else {
         drop(probe);
-        distributed::run(&mut session, options.broker.as_deref())?;
+        distributed::run(&mut session, options.broker.as_deref(), &options.stop)?;
     }
     Ok(session.dir().to_path_buf())
 }

@@ -1,17 +1,25 @@
 //! `--actors 1`: DrQ-v2's synchronous loop. Per agent step: evaluate when due, act (uniform
 //! during the seed steps, μ + σε after), update when due, step the environment; at an episode's
-//! end, commit it to the replay, log it, evaluate and checkpoint when due, reset.
+//! end, commit it to the replay, log it, evaluate and checkpoint when due, reset. A stop request
+//! ends it at the next step with a checkpoint ([`crate::train::stop`]).
 
 use std::time::Instant;
 
 use crate::env::{make_env, AgentEnv};
 use crate::replay::Episode;
+use crate::rng::Rng;
 use crate::train::acting::explore;
 use crate::train::error::TrainError;
 use crate::train::session::{Session, EVAL_STREAM};
+use crate::train::stop::StopRequest;
 
-/// Runs the loop until `train_frames`, then evaluates and checkpoints a last time.
-pub fn run(s: &mut Session, mut env: Box<dyn AgentEnv>) -> Result<(), TrainError> {
+/// Runs the loop until `train_frames`, then evaluates and checkpoints a last time; or, once
+/// `stop` is requested, checkpoints at the next step and returns [`TrainError::Stopped`].
+pub fn run(
+    s: &mut Session,
+    mut env: Box<dyn AgentEnv>,
+    stop: &StopRequest,
+) -> Result<(), TrainError> {
     let mut eval_env = make_env(s.config(), s.config().save_gif)?;
     let mut eval_seed = Some(s.env_seed(EVAL_STREAM));
     let prefetcher = s.prefetcher();
@@ -26,6 +34,9 @@ pub fn run(s: &mut Session, mut env: Box<dyn AgentEnv>) -> Result<(), TrainError
     let mut replay_steps = s.replay().read().map(|r| r.steps_added()).unwrap_or(0);
 
     while s.counters().global_step < train_steps {
+        if stop.is_requested() {
+            return stop_here(s, &episode, rng);
+        }
         if s.eval_due() {
             s.evaluate(eval_env.as_mut(), eval_seed.take())?;
         }
@@ -95,4 +106,25 @@ pub fn run(s: &mut Session, mut env: Box<dyn AgentEnv>) -> Result<(), TrainError
     s.join_gif_writer();
     s.progress().finish();
     Ok(())
+}
+
+/// Ends the run where it is: the episode in progress goes into the replay cut short (so the
+/// replay holds every step the counters count), the exploration RNG and the rest into a
+/// checkpoint. The cut episode is not logged: its return is not an episode's.
+fn stop_here(s: &mut Session, episode: &Episode, rng: Rng) -> Result<(), TrainError> {
+    if !episode.is_empty() {
+        s.replay()
+            .write()
+            .map_err(|_| crate::replay::PrefetchError::Poisoned)?
+            .add_episode(episode)?;
+    }
+    s.set_actor_rng(0, rng);
+    s.checkpoint()?;
+    s.join_gif_writer();
+    s.progress().finish();
+    Err(TrainError::Stopped {
+        frame: s.frame(),
+        dir: s.dir().to_path_buf(),
+        broker: false,
+    })
 }
