@@ -359,5 +359,6 @@ mod tests {
         std::fs::remove_file(&path).unwrap();
         let e = read(&path, CHECKPOINT).unwrap_err();
         assert!(matches!(e, ContainerError::Io { .. }));
+        let _ = std::fs::remove_dir_all(path.parent().unwrap());
     }
 }

@@ -120,7 +120,7 @@ fn groups_seeds_and_sets_them_beside_the_published_curve() {
 #[test]
 fn names_what_is_wrong_with_its_inputs() {
     let root = scratch("compare-errors");
-    let out = trainer().arg("compare").arg(&root).output().unwrap();
+    let out = trainer().arg("compare").arg(&*root).output().unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("is not a run directory"), "{err}");

@@ -3,7 +3,9 @@
 //! `runtime::Policy::load`; the export refuses bad inputs; `trainer export` works on a run
 //! directory.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::Path;
 use trainer::obs_shape::ObsShape;
 
 use prost::Message;
@@ -19,32 +21,11 @@ use trainer::export::{export_policy, export_policy_with, ExportError, ExportOpti
 use trainer::rng::Rng;
 use trainer::run_dir::EVAL_CSV;
 
+use common::scratch;
+
 /// The bound on |tract − tch| over 100 random observations.
 const TOLERANCE: f32 = 1e-5;
 const OBSERVATIONS: usize = 100;
-
-/// A fresh scratch directory, removed when the test ends (also when it fails).
-struct Scratch(PathBuf);
-
-impl std::ops::Deref for Scratch {
-    type Target = Path;
-    fn deref(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-fn scratch(name: &str) -> Scratch {
-    let dir = std::env::temp_dir().join(format!("d3rq-export-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    Scratch(dir)
-}
 
 fn config(task: &str, obs: &str) -> Config {
     Config::resolve(&UserLayers {

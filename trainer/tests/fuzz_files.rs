@@ -6,7 +6,9 @@
 //! get past the integrity checks to the parsers behind them. ≈ 20 s per target here; hours by
 //! hand with `D3RQ_FUZZ_SECONDS` (see the fuzzkit crate).
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::Path;
 use trainer::obs_shape::ObsShape;
 
 use fuzzkit::{Campaign, CappedAlloc, Mutator, Outcome};
@@ -18,6 +20,8 @@ use trainer::container::HEADER_LEN;
 use trainer::replay::{Episode, ObsRef, Replay};
 use trainer::rng::Rng;
 
+use common::scratch;
+
 #[global_allocator]
 static ALLOC: CappedAlloc = CappedAlloc::new(1 << 30);
 
@@ -27,12 +31,6 @@ const PIX: ObsShape = ObsShape::Pixels {
     width: 6,
 };
 const STATE: ObsShape = ObsShape::State { dim: 5 };
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("d3rq-fuzz-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 fn episode(layout: ObsShape, steps: usize, seed: u8) -> Episode {
     let mut ep = Episode::new(layout, 2);

@@ -95,11 +95,39 @@ pub fn linear_policy(
     )
 }
 
-/// A scratch directory for one test.
-pub fn scratch(test: &str) -> PathBuf {
+/// A scratch directory for one test, removed when the test passes; kept (and named on stderr)
+/// when it fails, for a look at what the run left.
+pub struct Scratch(PathBuf);
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("kept for inspection: {}", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+/// A fresh scratch directory for one test.
+pub fn scratch(test: &str) -> Scratch {
     let d = std::env::temp_dir().join(format!("d3rq-runtime-{test}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
-    d
+    Scratch(d)
 }
 
 pub fn write(dir: &Path, name: &str, m: &pb::ModelProto) -> PathBuf {
