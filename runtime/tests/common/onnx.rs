@@ -122,9 +122,12 @@ impl Drop for Scratch {
     }
 }
 
-/// A fresh scratch directory for one test.
+/// A fresh scratch directory, its own for each call: tests of one binary run in parallel
+/// threads of one process, so the process id alone would let one test remove another's files.
 pub fn scratch(test: &str) -> Scratch {
-    let d = std::env::temp_dir().join(format!("d3rq-runtime-{test}-{}", std::process::id()));
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let d = std::env::temp_dir().join(format!("d3rq-runtime-{test}-{}-{call}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     Scratch(d)

@@ -39,9 +39,12 @@ impl Drop for Scratch {
     }
 }
 
-/// A fresh scratch directory for one test.
+/// A fresh scratch directory, its own for each call: tests of one binary run in parallel
+/// threads of one process, so the process id alone would let one test remove another's files.
 pub fn scratch(name: &str) -> Scratch {
-    let dir = std::env::temp_dir().join(format!("d3rq-e2e-{name}-{}", std::process::id()));
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("d3rq-e2e-{name}-{}-{call}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     Scratch(dir)
