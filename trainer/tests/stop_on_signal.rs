@@ -74,6 +74,18 @@ fn spawn(runs: &Path, args: Vec<String>, own_group: bool) -> Child {
     let file = |name: &str| Stdio::from(std::fs::File::create(runs.join(name)).unwrap());
     let mut cmd = trainer();
     cmd.args(args).stdout(file("stdout")).stderr(file("stderr"));
+    // A shell without job control starts `… &` with SIGINT ignored, and the trainer keeps an
+    // ignored signal ignored (as `nohup` asks), so a suite started that way would pass that on
+    // to the trainer: the run under test gets the default dispositions a terminal gives.
+    // SAFETY: `signal` is async-signal-safe, and it is all the closure does between fork and exec.
+    unsafe {
+        cmd.pre_exec(|| {
+            for signal in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP] {
+                libc::signal(signal, libc::SIG_DFL);
+            }
+            Ok(())
+        });
+    }
     if own_group {
         // Its own group, as a terminal's foreground job: the group gets the Ctrl-C.
         cmd.process_group(0);
