@@ -256,8 +256,9 @@ def main():
             torch.manual_seed(0)
             name, _, extra = variant.partition("@")
             enc = name.split("+")[0]
+            # Our f32-native (own conv kernels) has no PyTorch twin: its nearest is f32-cl.
             agents[variant] = Agent(obs_shape, a, args.critic == "distributional", device,
-                                    enc.startswith("bf16"), enc.endswith("-cl"), pixels,
+                                    enc.startswith("bf16"), enc.endswith(("-cl", "-native")), pixels,
                                     name.endswith("+mlp16"), extra == "aug" and pixels)
             batches[variant] = [make_batch(b, a, obs_shape, pixels, device) for _ in range(2)]
         agent, bs = agents[variant], batches[variant]

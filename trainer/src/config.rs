@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
 
+use crate::nets::native_conv;
 use crate::schedule::Schedule;
 
 /// The defaults, embedded so the binary needs no files beside it.
@@ -75,6 +76,41 @@ impl Precision {
             (Precision::Auto, tch::Device::Cpu) if cpu_has_native_bf16() => Precision::Bf16,
             (Precision::Auto, _) => Precision::F32,
             (p, _) => p,
+        }
+    }
+}
+
+/// Which kernels run the conv encoder on the CPU.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ConvKernels {
+    /// `libtorch` for now (`native` is opt-in until the whole update is measured faster
+    /// with it). Resolved when a run starts.
+    #[default]
+    Auto,
+    /// libtorch's convolutions (oneDNN on the CPU, cuDNN on CUDA), through autograd.
+    Libtorch,
+    /// This crate's AVX2 kernels (`nets::native_conv`): f32, CPU only.
+    Native,
+}
+
+impl ConvKernels {
+    /// `Auto` made concrete for `device` and the (resolved) encoder `precision`; an explicit
+    /// `native` where it cannot run is an error naming why.
+    pub fn resolve(self, device: tch::Device, precision: Precision) -> Result<ConvKernels, String> {
+        let fits = device == tch::Device::Cpu && precision != Precision::Bf16;
+        match self {
+            // Opt-in until the whole update is measured faster with it.
+            ConvKernels::Auto => Ok(ConvKernels::Libtorch),
+            ConvKernels::Native if !fits => Err(format!(
+                "conv_kernels = \"native\" computes in f32 on the CPU; this run has device \
+                 {device:?} and precision {precision:?} (use precision = \"f32\" on the CPU, or \
+                 conv_kernels = \"libtorch\")"
+            )),
+            ConvKernels::Native if !native_conv::available() => {
+                Err(native_conv::NativeConvError::Unsupported.to_string())
+            }
+            k => Ok(k),
         }
     }
 }
@@ -172,6 +208,9 @@ pub struct Config {
     pub precision: Precision,
     pub mlp_precision: Precision,
     pub channels_last: bool,
+    /// Absent in runs written before it existed: auto.
+    #[serde(default)]
+    pub conv_kernels: ConvKernels,
     pub runs_dir: PathBuf,
     pub save_gif: bool,
 }

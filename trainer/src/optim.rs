@@ -61,6 +61,11 @@ impl Adam {
         self.params.iter().map(|(_, p)| p).collect()
     }
 
+    /// The parameters' names, in order.
+    pub fn names(&self) -> impl Iterator<Item = &str> {
+        self.params.iter().map(|(n, _)| n.as_str())
+    }
+
     /// Steps taken.
     pub fn steps(&self) -> i64 {
         self.steps

@@ -213,7 +213,7 @@ impl Agent {
         mark: &mut dyn FnMut(&'static str),
     ) -> Result<UpdateStats, TchError> {
         let spec = *self.spec();
-        let h = self.policy.encode(&batch.obs);
+        let (h, tape) = self.policy.encode_for_update(&batch.obs)?;
         mark(UPDATE_PHASES[0]);
         let (target_mean, target) = tch::no_grad(|| {
             let h_next = self.policy.encode(&batch.next_obs);
@@ -251,16 +251,26 @@ impl Agent {
         let q_mean = tch::no_grad(|| self.head_values(&out).mean(Kind::Float));
         mark(UPDATE_PHASES[3]);
 
+        // The encoder's gradients: from autograd, or (native kernels) from the gradient of h.
         let mut inputs: Vec<&Tensor> = Vec::new();
-        if let Some(opt) = &self.encoder_opt {
-            inputs.extend(opt.params());
+        match (&tape, &self.encoder_opt) {
+            (Some(_), _) => inputs.push(&h),
+            (None, Some(opt)) => inputs.extend(opt.params()),
+            (None, None) => {}
         }
         let n_encoder = inputs.len();
         inputs.extend(self.critic_opt.params());
         let grads = Tensor::f_run_backward(&[&closs], &inputs, false, false)?;
+        let encoder_grads = match (&tape, &self.encoder_opt) {
+            (Some(tape), Some(opt)) => self.policy.encoder_grads(tape, &grads[0], opt.names())?,
+            _ => grads[..n_encoder]
+                .iter()
+                .map(|g| g.shallow_clone())
+                .collect(),
+        };
         mark(UPDATE_PHASES[4]);
         if let Some(opt) = &mut self.encoder_opt {
-            opt.step(&grads[..n_encoder]);
+            opt.step(&encoder_grads);
         }
         mark(UPDATE_PHASES[5]);
         self.critic_opt.step(&grads[n_encoder..]);

@@ -5,7 +5,8 @@ use tch::nn::VarStore;
 use tch::{Device, TchError, Tensor};
 
 use super::spec::AgentSpec;
-use crate::nets::{Actor, Encoder};
+use crate::nets::native_conv::NativeConvError;
+use crate::nets::{Actor, Encoder, EncoderTape};
 use crate::obs_shape::ObsShape;
 
 /// Encoder (pixels only) and actor with their parameter stores.
@@ -30,6 +31,10 @@ pub(crate) fn named(vs: &VarStore, prefix: &str) -> Vec<(String, Tensor)> {
     v
 }
 
+fn torch_error(e: NativeConvError) -> TchError {
+    TchError::Torch(e.to_string())
+}
+
 impl Policy {
     /// A freshly initialised policy on `device`.
     pub fn new(spec: AgentSpec, device: Device) -> Self {
@@ -43,6 +48,7 @@ impl Policy {
                     width as i64,
                     spec.precision,
                     spec.channels_last,
+                    spec.native_convs && device == Device::Cpu,
                 );
                 let d = e.repr_dim();
                 (Some(e), d)
@@ -89,6 +95,44 @@ impl Policy {
             Some(e) => e.forward(obs),
             None => obs.shallow_clone(),
         }
+    }
+
+    /// h = enc(obs) for an update: through autograd (the tape `None`), or on the native
+    /// kernels, where `h` is a leaf requiring grad and the tape turns its gradient into the
+    /// encoder's ([`Policy::encoder_grads`]).
+    pub fn encode_for_update(
+        &self,
+        obs: &Tensor,
+    ) -> Result<(Tensor, Option<EncoderTape>), TchError> {
+        match &self.encoder {
+            Some(e) if e.is_native() => {
+                let (h, tape) = e.forward_native(obs, true).map_err(torch_error)?;
+                Ok((h.set_requires_grad(true), tape))
+            }
+            _ => Ok((self.encode(obs), None)),
+        }
+    }
+
+    /// The encoder's gradients from the native `tape` and `dh`, in the order of `names`.
+    pub fn encoder_grads<'a>(
+        &self,
+        tape: &EncoderTape,
+        dh: &Tensor,
+        names: impl Iterator<Item = &'a str>,
+    ) -> Result<Vec<Tensor>, TchError> {
+        let encoder = self
+            .encoder
+            .as_ref()
+            .ok_or_else(|| TchError::Torch("a native tape without an encoder (a bug)".into()))?;
+        let mut by_name = encoder.backward_native(tape, dh).map_err(torch_error)?;
+        names
+            .map(|name| {
+                let at = by_name.iter().position(|(n, _)| n == name).ok_or_else(|| {
+                    TchError::Torch(format!("no native gradient for encoder variable {name}"))
+                })?;
+                Ok(by_name.swap_remove(at).1)
+            })
+            .collect()
     }
 
     /// μ(enc(obs)), without gradient: `[B, A]` in [-1, 1].

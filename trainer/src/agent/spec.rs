@@ -1,6 +1,6 @@
 //! What an agent is built from: observation shape, action size and the config's agent keys.
 
-use crate::config::{Config, CriticKind, ObsMode, Precision};
+use crate::config::{Config, ConvKernels, CriticKind, ObsMode, Precision};
 use crate::distributional::Support;
 use crate::obs_shape::ObsShape;
 
@@ -31,6 +31,8 @@ pub struct AgentSpec {
     pub mlp_precision: Precision,
     /// Encoder memory format.
     pub channels_last: bool,
+    /// The encoder's convolutions on the native kernels (`conv_kernels`, resolved).
+    pub native_convs: bool,
 }
 
 impl AgentSpec {
@@ -58,6 +60,11 @@ impl AgentSpec {
             precision: config.precision.resolve(tch::Device::Cpu),
             mlp_precision: config.mlp_precision.resolve(tch::Device::Cpu),
             channels_last: config.channels_last,
+            // `native` where it cannot run was refused when the run started.
+            native_convs: config
+                .conv_kernels
+                .resolve(tch::Device::Cpu, config.precision.resolve(tch::Device::Cpu))
+                == Ok(ConvKernels::Native),
         }
     }
 

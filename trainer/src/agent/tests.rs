@@ -23,6 +23,7 @@ fn spec(obs: ObsShape, critic: CriticKind) -> AgentSpec {
         precision: Precision::F32,
         mlp_precision: Precision::F32,
         channels_last: false,
+        native_convs: false,
     }
 }
 
@@ -357,5 +358,153 @@ fn a_marked_update_reports_every_phase_in_order_and_equals_the_plain_update() {
         let vp = plain.update(&batch, 0.5).unwrap().values().unwrap();
         assert_eq!(seen, UPDATE_PHASES, "{critic:?}");
         assert_eq!(vm, vp, "{critic:?}");
+    }
+}
+
+/// A pixel batch of `b` random frames and actions.
+fn pixel_batch(b: i64) -> Batch {
+    let opts = (Kind::Float, Device::Cpu);
+    Batch {
+        obs: Tensor::randint(256, [b, 9, 84, 84], (Kind::Uint8, Device::Cpu)),
+        action: Tensor::rand([b, 2], opts) * 2.0 - 1.0,
+        reward: Tensor::rand([b], opts),
+        discount: Tensor::full([b], 0.99, opts),
+        next_obs: Tensor::randint(256, [b, 9, 84, 84], (Kind::Uint8, Device::Cpu)),
+        target_noise: Tensor::randn([b, 2], opts),
+        actor_noise: Tensor::randn([b, 2], opts),
+    }
+}
+
+#[test]
+fn native_encoder_gradients_equal_autograds() {
+    crate::test_threads();
+    if !crate::nets::native_conv::available() {
+        eprintln!("skipped: this CPU lacks AVX2 + FMA");
+        return;
+    }
+    tch::manual_seed(10);
+    let pix = ObsShape::Pixels {
+        stack: 3,
+        height: 84,
+        width: 84,
+    };
+    let mut s = spec(pix, CriticKind::Distributional);
+    s.native_convs = true;
+    let native = Policy::new(s, Device::Cpu);
+    let weights = native.named_weights();
+    let w = |name: &str| {
+        weights
+            .iter()
+            .find(|(k, _)| k == name)
+            .map(|(_, t)| t.shallow_clone())
+            .unwrap()
+    };
+    // Non-zero biases, so that conv 1's folded bias is checked too.
+    tch::no_grad(|| {
+        for i in [0, 2, 4, 6] {
+            let _ = w(&format!("encoder.convnet.{i}.bias")).uniform_(-0.2, 0.2);
+        }
+    });
+    let obs = Tensor::randint(256, [4, 9, 84, 84], (Kind::Uint8, Device::Cpu));
+    let (h, tape) = native.encode_for_update(&obs).unwrap();
+    let tape = tape.unwrap();
+
+    // The reference: DrQ-v2's encoder written out in libtorch, through autograd, with each
+    // ReLU as the mask of the native forward's activations. Float rounding puts a few
+    // pre-activations on the other side of zero in one forward or the other, and each such
+    // unit moves a bias gradient (a sum over pixels) by up to a percent; the masks take the
+    // same side in both.
+    let nchw = |t: &Tensor| t.permute([0, 3, 1, 2]);
+    let mut masks: Vec<Tensor> = tape.inputs[1..].iter().map(|x| nchw(x).gt(0.0)).collect();
+    masks.push(nchw(&tape.last).gt(0.0));
+    let mut x = obs.to_kind(Kind::Float) / 255.0 - 0.5;
+    for ((i, stride), mask) in [(0, 2), (2, 1), (4, 1), (6, 1)].into_iter().zip(&masks) {
+        let weight = w(&format!("encoder.convnet.{i}.weight"));
+        let bias = w(&format!("encoder.convnet.{i}.bias"));
+        x = x.conv2d(&weight, Some(&bias), [stride], [0], [1], 1) * mask;
+    }
+    let reference = x.reshape([4, -1]);
+    let d = max_abs(&(&h - &reference)) / max_abs(&reference);
+    assert!(d < 1e-5, "h: relative difference {d}");
+    let dh = Tensor::randn(h.size(), (Kind::Float, Device::Cpu));
+    let named = sorted_params(&native.encoder_vs);
+    let params: Vec<&Tensor> = named.iter().map(|(_, t)| t).collect();
+    let want = Tensor::run_backward(
+        &[(&reference * &dh).sum(Kind::Float)],
+        &params,
+        false,
+        false,
+    );
+    let names = named.iter().map(|(n, _)| n.as_str());
+    let got = native.encoder_grads(&tape, &dh, names).unwrap();
+    for (((name, _), g), w) in named.iter().zip(&got).zip(&want) {
+        let d = max_abs(&(g - w)) / max_abs(w);
+        assert!(d < 1e-4, "{name}: relative difference {d}");
+    }
+}
+
+#[test]
+fn native_encoder_updates_as_libtorchs_does() {
+    crate::test_threads();
+    if !crate::nets::native_conv::available() {
+        return;
+    }
+    tch::manual_seed(11);
+    let pix = ObsShape::Pixels {
+        stack: 3,
+        height: 84,
+        width: 84,
+    };
+    let mut torch_agent = Agent::new(spec(pix, CriticKind::Distributional), Device::Cpu);
+    let mut s = spec(pix, CriticKind::Distributional);
+    s.native_convs = true;
+    let mut native = Agent::new(s, Device::Cpu);
+    // Copies: the state's tensors are the live weights.
+    let state: Vec<(String, Tensor)> = torch_agent
+        .state_tensors()
+        .into_iter()
+        .map(|(k, t)| (k, t.copy()))
+        .collect();
+    native
+        .load_state(|n| state.iter().find(|(k, _)| k == n).map(|(_, t)| t))
+        .unwrap();
+    let batch = pixel_batch(8);
+    let close = |x: f64, y: f64| (x - y).abs() <= 1e-4 * x.abs().max(1.0);
+    for update in 0..3 {
+        let a = torch_agent.update(&batch, 0.3).unwrap().values().unwrap();
+        let b = native.update(&batch, 0.3).unwrap().values().unwrap();
+        assert!(
+            close(a.critic_loss, b.critic_loss) && close(a.q_mean, b.q_mean),
+            "update {update}: libtorch {a:?}, native {b:?}"
+        );
+        if update > 0 {
+            continue;
+        }
+        // Adam's first step moves each weight by ≈ lr · sign(gradient): the two encoders
+        // must have taken the same step almost everywhere. Float rounding flips a few
+        // elements (a pre-activation on the other side of zero in one forward, a gradient
+        // near zero); gradients in the wrong slots would flip half.
+        let (wa, wb) = (
+            torch_agent.policy.named_weights(),
+            native.policy.named_weights(),
+        );
+        for ((name, x), (_, y)) in wa.iter().zip(&wb) {
+            let start = &state.iter().find(|(k, _)| k == name).unwrap().1;
+            let moved = (x - start)
+                .abs()
+                .gt(0.5e-3)
+                .sum(Kind::Int64)
+                .int64_value(&[]);
+            let differ = (x - y).abs().gt(0.5e-3).sum(Kind::Int64).int64_value(&[]);
+            let n = x.numel() as i64;
+            assert!(
+                moved > n / 2 || !name.starts_with("encoder."),
+                "{name}: {moved} of {n} moved"
+            );
+            assert!(
+                differ <= (n / 100).max(2),
+                "{name}: {differ} of {n} stepped otherwise"
+            );
+        }
     }
 }

@@ -16,8 +16,9 @@ use clap::Args;
 use tch::{Device, Kind, Tensor};
 
 use trainer::agent::{Agent, AgentSpec, Batch};
-use trainer::config::{Config, ObsMode, Precision, UserLayers};
+use trainer::config::{Config, ConvKernels, ObsMode, Precision, UserLayers};
 use trainer::device;
+use trainer::nets::native_conv;
 use trainer::replay::{Episode, ObsRef, Replay};
 use trainer::rng::Rng;
 
@@ -48,8 +49,9 @@ pub struct BenchArgs {
     /// libtorch intra-op threads (0: libtorch's default); PyTorch gets the same number.
     #[arg(long, default_value_t = 0)]
     threads: usize,
-    /// Comma-separated variants: encoder f32, bf16, f32-cl, bf16-cl (cl = channels-last),
-    /// each optionally with +mlp16 (Linear layers in bf16 too). State obs: f32, f32+mlp16.
+    /// Comma-separated variants: encoder f32, bf16, f32-cl, bf16-cl (libtorch's convolutions;
+    /// cl = channels-last), f32-native (this crate's AVX2 kernels), each optionally with
+    /// +mlp16 (Linear layers in bf16 too). State obs: f32, f32+mlp16.
     #[arg(long, default_value = "f32,bf16,f32-cl,bf16-cl,bf16-cl+mlp16")]
     variants: String,
     /// Python with torch 2.11 (trainer/bench/setup_torch_venv.sh prints it).
@@ -57,22 +59,63 @@ pub struct BenchArgs {
     pytorch: Option<PathBuf>,
 }
 
-/// (encoder precision, channels-last, MLP precision) of a variant name.
-pub(crate) fn parse_variant(v: &str) -> Result<(Precision, bool, Precision)> {
-    let (encoder, mlp) = match v.strip_suffix("+mlp16") {
+/// What a variant name asks for: encoder precision and memory format, MLP precision, and
+/// whether the encoder's convolutions run on the native kernels.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Variant {
+    pub precision: Precision,
+    pub channels_last: bool,
+    pub mlp_precision: Precision,
+    pub native_convs: bool,
+}
+
+impl Variant {
+    /// Sets the variant's keys in `config` (the conv kernels explicitly: `auto` would pick
+    /// per CPU).
+    pub fn apply(&self, config: &mut Config) {
+        config.precision = self.precision;
+        config.channels_last = self.channels_last;
+        config.mlp_precision = self.mlp_precision;
+        config.conv_kernels = if self.native_convs {
+            ConvKernels::Native
+        } else {
+            ConvKernels::Libtorch
+        };
+    }
+}
+
+/// The variant of a name: f32, bf16, f32-cl, bf16-cl (libtorch; cl = channels-last) or
+/// f32-native (the native kernels, on a channels-last batch), optionally `+mlp16`.
+pub(crate) fn parse_variant(v: &str) -> Result<Variant> {
+    let (encoder, mlp_precision) = match v.strip_suffix("+mlp16") {
         Some(e) => (e, Precision::Bf16),
         None => (v, Precision::F32),
     };
-    let (p, cl) = match encoder {
-        "f32" => (Precision::F32, false),
-        "bf16" => (Precision::Bf16, false),
-        "f32-cl" => (Precision::F32, true),
-        "bf16-cl" => (Precision::Bf16, true),
+    let (precision, channels_last, native_convs) = match encoder {
+        "f32" => (Precision::F32, false, false),
+        "bf16" => (Precision::Bf16, false, false),
+        "f32-cl" => (Precision::F32, true, false),
+        "bf16-cl" => (Precision::Bf16, true, false),
+        "f32-native" => (Precision::F32, true, true),
         other => {
-            bail!("unknown variant `{other}`: use f32, bf16, f32-cl or bf16-cl, optionally +mlp16")
+            bail!(
+                "unknown variant `{other}`: use f32, bf16, f32-cl, bf16-cl or f32-native, \
+                 optionally +mlp16"
+            )
         }
     };
-    Ok((p, cl, mlp))
+    if native_convs && !native_conv::available() {
+        bail!(
+            "variant `{v}`: {}",
+            native_conv::NativeConvError::Unsupported
+        );
+    }
+    Ok(Variant {
+        precision,
+        channels_last,
+        mlp_precision,
+        native_convs,
+    })
 }
 
 /// A batch of random pixels or states (an update's cost does not depend on the values).
@@ -335,14 +378,14 @@ pub fn run(args: BenchArgs) -> Result<()> {
         .map(str::trim)
         .filter(|v| !v.is_empty())
     {
-        let (precision, channels_last, mlp_precision) = parse_variant(v)?;
-        if config.obs == ObsMode::State && (precision != Precision::F32 || channels_last) {
+        let variant = parse_variant(v)?;
+        if config.obs == ObsMode::State
+            && (variant.precision != Precision::F32 || variant.channels_last)
+        {
             continue; // no encoder: only the MLP precision applies
         }
         let mut c = config.clone();
-        c.precision = precision;
-        c.channels_last = channels_last;
-        c.mlp_precision = mlp_precision;
+        variant.apply(&mut c);
         cases.push(RustCase::new(
             v,
             AgentSpec::from_config(&c, obs, action_dim),

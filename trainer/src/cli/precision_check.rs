@@ -247,11 +247,12 @@ pub fn run(args: PrecisionArgs) -> Result<()> {
     let (replay, obs_shape, action_dim) = collect(&config, args.episodes, args.seed)?;
     let base = AgentSpec::from_config(&config, obs_shape, action_dim);
     let spec_of = |variant: &str| -> Result<AgentSpec> {
-        let (precision, channels_last, mlp_precision) = parse_variant(variant)?;
+        let v = parse_variant(variant)?;
         Ok(AgentSpec {
-            precision,
-            channels_last,
-            mlp_precision,
+            precision: v.precision,
+            channels_last: v.channels_last,
+            mlp_precision: v.mlp_precision,
+            native_convs: v.native_convs,
             ..base
         })
     };

@@ -255,10 +255,7 @@ pub fn run(args: ProfileArgs) -> Result<()> {
     };
     let mut config = Config::resolve(&layers_cfg)?;
     if let Some(v) = &args.variant {
-        let (precision, channels_last, mlp) = parse_variant(v)?;
-        config.precision = precision;
-        config.channels_last = channels_last;
-        config.mlp_precision = mlp;
+        parse_variant(v)?.apply(&mut config);
     }
     device::set_threads(args.threads);
     let device = device::select_device(config.device)?;

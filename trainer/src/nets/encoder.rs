@@ -5,18 +5,35 @@ use tch::nn::Path;
 use tch::{Kind, Tensor};
 
 use super::layers::{to_channels_last, Conv3x3};
+use super::native_conv::{self, ConvShape, NativeConvError};
 use crate::config::Precision;
 
 /// Conv channels.
 pub const CHANNELS: i64 = 32;
 
+/// PyTorch's `nn.Sequential` index of each conv (its variables are `convnet.{index}.*`).
+const CONV_INDICES: [&str; 4] = ["0", "2", "4", "6"];
+
 /// The encoder.
 #[derive(Debug)]
 pub struct Encoder {
     convs: Vec<Conv3x3>,
+    /// Each conv's shape, channels-last (for the native kernels).
+    shapes: Vec<ConvShape>,
     precision: Precision,
     channels_last: bool,
+    native: bool,
     repr_dim: i64,
+}
+
+/// What the native forward keeps for its backward: each conv's (channels-last) input and the
+/// last conv's output.
+#[derive(Debug)]
+pub struct EncoderTape {
+    /// Each conv's input, `[B, H, W, C]` (after conv 1: the ReLU output of the conv before).
+    pub(crate) inputs: Vec<Tensor>,
+    /// The last conv's ReLU output, `[B, H, W, C]`.
+    pub(crate) last: Tensor,
 }
 
 /// Output side of a 3×3 unpadded conv.
@@ -26,7 +43,8 @@ fn conv_out(size: i64, stride: i64) -> i64 {
 
 impl Encoder {
     /// Registers `convnet.{0,2,4,6}.{weight,bias}` (PyTorch's `nn.Sequential` indices) for
-    /// observations of `channels × height × width`.
+    /// observations of `channels × height × width`. With `native`, the convolutions run on
+    /// [`native_conv`]'s kernels (f32, CPU; the caller checked [`native_conv::available`]).
     pub fn new(
         path: &Path,
         channels: i64,
@@ -34,25 +52,38 @@ impl Encoder {
         width: i64,
         precision: Precision,
         channels_last: bool,
+        native: bool,
     ) -> Self {
         let net = path / "convnet";
-        let convs = vec![
-            Conv3x3::new(&net, "0", channels, CHANNELS, 2),
-            Conv3x3::new(&net, "2", CHANNELS, CHANNELS, 1),
-            Conv3x3::new(&net, "4", CHANNELS, CHANNELS, 1),
-            Conv3x3::new(&net, "6", CHANNELS, CHANNELS, 1),
-        ];
-        let (mut h, mut w) = (height, width);
-        for c in &convs {
-            h = conv_out(h, c.stride);
-            w = conv_out(w, c.stride);
+        let mut convs = Vec::new();
+        let mut shapes = Vec::new();
+        let (mut c, mut h, mut w) = (channels, height, width);
+        for (i, index) in CONV_INDICES.iter().enumerate() {
+            let stride = if i == 0 { 2 } else { 1 };
+            convs.push(Conv3x3::new(&net, index, c, CHANNELS, stride));
+            shapes.push(ConvShape::new(
+                c as usize,
+                h as usize,
+                w as usize,
+                CHANNELS as usize,
+                3,
+                stride as usize,
+            ));
+            (c, h, w) = (CHANNELS, conv_out(h, stride), conv_out(w, stride));
         }
         Self {
             convs,
+            shapes,
             precision,
             channels_last,
+            native,
             repr_dim: CHANNELS * h * w,
         }
+    }
+
+    /// Whether the convolutions run on the native kernels.
+    pub fn is_native(&self) -> bool {
+        self.native
     }
 
     /// Length of the flattened output.
@@ -73,7 +104,16 @@ impl Encoder {
     /// the compute kind, exact for 0..=255) instead of three elementwise passes. The parameters
     /// are still W and b (what checkpoints and the ONNX export hold). A batch that the sampler
     /// already laid out channels-last is used as is.
+    ///
+    /// # Panics
+    /// On a batch of another shape, as libtorch's own operators do.
     pub fn forward(&self, obs: &Tensor) -> Tensor {
+        if self.native {
+            return match self.forward_native(obs, false) {
+                Ok((h, _)) => h,
+                Err(e) => panic!("{e}"),
+            };
+        }
         let kind = self.precision.kind();
         let mut x = obs.to_kind(kind);
         if self.channels_last {
@@ -95,5 +135,89 @@ impl Encoder {
         }
         // reshape follows the logical NCHW order whatever the memory format.
         x.to_kind(Kind::Float).reshape([x.size()[0], -1])
+    }
+}
+
+impl Encoder {
+    /// Conv 1's weights and bias with the `x/255 − 0.5` normalisation folded in (see
+    /// [`Encoder::forward`]).
+    fn folded_first(&self) -> (Tensor, Tensor) {
+        let conv = &self.convs[0];
+        let w = &conv.weight / 255.0;
+        let b = &conv.bias
+            - conv
+                .weight
+                .sum_dim_intlist([1, 2, 3].as_slice(), false, Kind::Float)
+                * 0.5;
+        (w, b)
+    }
+
+    /// [`Encoder::forward`] on the native kernels, outside autograd: `h` (not requiring
+    /// grad) and, with `keep`, the tape that [`Encoder::backward_native`] needs.
+    pub fn forward_native(
+        &self,
+        obs: &Tensor,
+        keep: bool,
+    ) -> Result<(Tensor, Option<EncoderTape>), NativeConvError> {
+        tch::no_grad(|| {
+            // Channels-last f32: free when the sampler already laid the batch out NHWC.
+            let mut x = obs.to_kind(Kind::Float).permute([0, 2, 3, 1]).contiguous();
+            let mut inputs = Vec::new();
+            for (i, (conv, shape)) in self.convs.iter().zip(&self.shapes).enumerate() {
+                let y = if i == 0 {
+                    let (w, b) = self.folded_first();
+                    native_conv::forward(shape, &x, &w, &b, true)?
+                } else {
+                    native_conv::forward(shape, &x, &conv.weight, &conv.bias, true)?
+                };
+                if keep {
+                    inputs.push(x);
+                }
+                x = y;
+            }
+            let batch = x.size()[0];
+            // The flatten follows the logical NCHW order, as the libtorch path's does.
+            let h = x.permute([0, 3, 1, 2]).reshape([batch, -1]);
+            let tape = keep.then_some(EncoderTape { inputs, last: x });
+            Ok((h, tape))
+        })
+    }
+
+    /// The gradients of the encoder's variables (`convnet.{i}.weight`, `convnet.{i}.bias`)
+    /// given `dh`, the gradient of the loss with respect to the `h` that
+    /// [`Encoder::forward_native`] returned with `tape`.
+    pub fn backward_native(
+        &self,
+        tape: &EncoderTape,
+        dh: &Tensor,
+    ) -> Result<Vec<(String, Tensor)>, NativeConvError> {
+        tch::no_grad(|| {
+            let last = &tape.last;
+            let size = last.size();
+            // Back to channels-last, through the last ReLU.
+            let mut dy = dh
+                .view([size[0], size[3], size[1], size[2]])
+                .permute([0, 2, 3, 1])
+                .contiguous()
+                * last.gt(0.0);
+            let mut grads = Vec::new();
+            for i in (0..self.convs.len()).rev() {
+                let (shape, x) = (&self.shapes[i], &tape.inputs[i]);
+                let mut dw = native_conv::weight_grad(shape, x, &dy)?;
+                let db = dy.sum_dim_intlist([0, 1, 2].as_slice(), false, Kind::Float);
+                if i > 0 {
+                    // Through this conv to its input, then through the ReLU that made it.
+                    let dx = native_conv::input_grad(shape, &dy, &self.convs[i].weight)?;
+                    dy = dx * x.gt(0.0);
+                } else {
+                    // Conv 1 ran with W/255 and b − ½ΣW: dL/dW = dL/dW'/255 − ½ dL/db'.
+                    dw = dw / 255.0 - db.view([-1, 1, 1, 1]) * 0.5;
+                }
+                let index = CONV_INDICES[i];
+                grads.push((format!("convnet.{index}.weight"), dw));
+                grads.push((format!("convnet.{index}.bias"), db));
+            }
+            Ok(grads)
+        })
     }
 }

@@ -4,7 +4,8 @@ mod actor;
 mod critic;
 mod encoder;
 pub mod layers;
+pub mod native_conv;
 
 pub use actor::Actor;
 pub use critic::{Critic, HEADS};
-pub use encoder::Encoder;
+pub use encoder::{Encoder, EncoderTape};

@@ -11,7 +11,7 @@ use tch::Device;
 use crate::agent::{Agent, AgentSpec, Batch};
 use crate::broker::BrokerCursor;
 use crate::checkpoint::{self, Counters, TrainState, CHECKPOINT_FILE};
-use crate::config::{Config, ObsMode};
+use crate::config::{Config, ConfigError, ObsMode};
 use crate::csv_log::Row;
 use crate::device;
 use crate::env::AgentEnv;
@@ -110,6 +110,13 @@ impl Session {
         // The run records the precisions it really used.
         config.precision = config.precision.resolve(device);
         config.mlp_precision = config.mlp_precision.resolve(device);
+        config.conv_kernels = config
+            .conv_kernels
+            .resolve(device, config.precision)
+            .map_err(|reason| ConfigError::Value {
+                key: "conv_kernels",
+                reason,
+            })?;
         let schedule = config.schedule()?;
         let spec = AgentSpec::from_config(&config, probe.obs_shape(), probe.action_dim());
         tch::manual_seed(config.seed as i64);

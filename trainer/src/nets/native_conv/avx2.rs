@@ -1,0 +1,173 @@
+//! The AVX2 + FMA kernels: a forward convolution and a weight gradient, both over
+//! channels-last (`[H][W][C]`) images of one batch, 3×3-or-any kernels, output channels a
+//! multiple of 16.
+//!
+//! Both keep 12 accumulators in registers (of 16) and stream the taps or the pixels, as the
+//! runtime's batch-one kernel does: per step two 8-float loads of the 16-channel side, six
+//! broadcasts of the other side, twelve fused multiply-adds.
+
+use std::arch::x86_64::*;
+
+use super::ConvShape;
+
+/// Output pixels per register block of the forward kernel, largest first.
+const BLOCKS: [usize; 3] = [6, 5, 4];
+
+/// Taps per register block of the weight-gradient kernel.
+pub const TAP_BLOCK: usize = 6;
+
+/// Of [`BLOCKS`], the one computing the fewest pixels for a row of `width` (the last block of
+/// a row overlaps the one before), or 1 for rows narrower than every block.
+fn block_for(width: usize) -> usize {
+    BLOCKS
+        .iter()
+        .copied()
+        .filter(|&p| p <= width)
+        .min_by_key(|&p| (width.div_ceil(p) * p, usize::MAX - p))
+        .unwrap_or(1)
+}
+
+/// `out[n][oy][ox][co] = act(bias[co] + Σ_tap x[n][oy·s + ky][ox·s + kx][ci] · w[tap][co])`
+/// for the images of `x` (and `out`), taps in (ky, kx, ci) order.
+///
+/// # Safety
+/// The CPU has AVX2 and FMA; `x` holds `x.len() / shape.in_len()` whole images and `out` as
+/// many whole outputs; `w` is `[taps][cout]`, `bias` `cout` long.
+#[target_feature(enable = "avx2,fma")]
+pub unsafe fn forward(
+    s: &ConvShape,
+    x: &[f32],
+    w: &[f32],
+    bias: &[f32],
+    relu: bool,
+    out: &mut [f32],
+) {
+    let window = s.window_offsets();
+    let pix_stride = s.stride * s.cin;
+    let p = block_for(s.out_w);
+    for (img, out_img) in x
+        .chunks_exact(s.in_len())
+        .zip(out.chunks_exact_mut(s.out_len()))
+    {
+        for c0 in (0..s.cout).step_by(16) {
+            for oy in 0..s.out_h {
+                let mut x0 = 0;
+                while x0 < s.out_w {
+                    // Overlap the last block with the previous one rather than run a narrower
+                    // tail; the recomputed pixels get the same values.
+                    let xs0 = if x0 + p > s.out_w { s.out_w - p } else { x0 };
+                    let a = Block {
+                        inp: img
+                            .as_ptr()
+                            .add((oy * s.stride * s.in_w + xs0 * s.stride) * s.cin),
+                        pix_stride,
+                        window: &window,
+                        cin: s.cin,
+                        w: w.as_ptr().add(c0),
+                        cout: s.cout,
+                        bias: bias.as_ptr().add(c0),
+                        out: out_img.as_mut_ptr().add((oy * s.out_w + xs0) * s.cout + c0),
+                        relu,
+                    };
+                    match p {
+                        6 => forward_block::<6>(&a),
+                        5 => forward_block::<5>(&a),
+                        4 => forward_block::<4>(&a),
+                        _ => forward_block::<1>(&a),
+                    }
+                    x0 += p;
+                }
+            }
+        }
+    }
+}
+
+/// One forward register block: `P` output pixels × 16 channels.
+struct Block<'a> {
+    inp: *const f32,
+    pix_stride: usize,
+    window: &'a [usize],
+    cin: usize,
+    w: *const f32,
+    cout: usize,
+    bias: *const f32,
+    out: *mut f32,
+    relu: bool,
+}
+
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn forward_block<const P: usize>(a: &Block) {
+    let b = [_mm256_loadu_ps(a.bias), _mm256_loadu_ps(a.bias.add(8))];
+    let mut acc = [b; P];
+    let mut w = a.w;
+    for &off in a.window {
+        let mut x = a.inp.add(off);
+        for _ in 0..a.cin {
+            let w0 = _mm256_loadu_ps(w);
+            let w1 = _mm256_loadu_ps(w.add(8));
+            for (p, acc_p) in acc.iter_mut().enumerate() {
+                let xb = _mm256_broadcast_ss(&*x.add(p * a.pix_stride));
+                acc_p[0] = _mm256_fmadd_ps(xb, w0, acc_p[0]);
+                acc_p[1] = _mm256_fmadd_ps(xb, w1, acc_p[1]);
+            }
+            x = x.add(1);
+            w = w.add(a.cout);
+        }
+    }
+    let zero = _mm256_setzero_ps();
+    for (p, acc_p) in acc.iter().enumerate() {
+        for (j, &v) in acc_p.iter().enumerate() {
+            let v = if a.relu { _mm256_max_ps(v, zero) } else { v };
+            _mm256_storeu_ps(a.out.add(p * a.cout + 8 * j), v);
+        }
+    }
+}
+
+/// `dw[tap][co] += Σ_{n, oy, ox} x[n][oy·s + ky][ox·s + kx][ci] · dy[n][oy][ox][co]` over the
+/// images of `x` and `dy`, for the taps whose input offsets `taps` lists (padded to a multiple
+/// of [`TAP_BLOCK`]; `dw` has a row per entry of `taps`).
+///
+/// # Safety
+/// The CPU has AVX2 and FMA; `x` and `dy` hold the same number of whole images; every entry
+/// of `taps` is an offset within an input window; `dw` is `taps.len() × cout`.
+#[target_feature(enable = "avx2,fma")]
+pub unsafe fn weight_grad(s: &ConvShape, x: &[f32], dy: &[f32], taps: &[usize], dw: &mut [f32]) {
+    let pix_stride = s.stride * s.cin;
+    for (img, dy_img) in x.chunks_exact(s.in_len()).zip(dy.chunks_exact(s.out_len())) {
+        // One output row at a time: its gradient rows and the input rows under it stay in L1
+        // while every tap block runs over them.
+        for oy in 0..s.out_h {
+            let x_row = img.as_ptr().add(oy * s.stride * s.in_w * s.cin);
+            let dy_row = dy_img.as_ptr().add(oy * s.out_w * s.cout);
+            for c0 in (0..s.cout).step_by(16) {
+                for (t0, tap_block) in taps.chunks_exact(TAP_BLOCK).enumerate() {
+                    let o: [usize; TAP_BLOCK] = std::array::from_fn(|j| tap_block[j]);
+                    let acc_at = dw.as_mut_ptr().add(t0 * TAP_BLOCK * s.cout + c0);
+                    let mut acc = [[_mm256_setzero_ps(); 2]; TAP_BLOCK];
+                    for (j, acc_j) in acc.iter_mut().enumerate() {
+                        acc_j[0] = _mm256_loadu_ps(acc_at.add(j * s.cout));
+                        acc_j[1] = _mm256_loadu_ps(acc_at.add(j * s.cout + 8));
+                    }
+                    let mut xp = x_row;
+                    let mut dp = dy_row.add(c0);
+                    for _ in 0..s.out_w {
+                        let d0 = _mm256_loadu_ps(dp);
+                        let d1 = _mm256_loadu_ps(dp.add(8));
+                        for (j, acc_j) in acc.iter_mut().enumerate() {
+                            let xb = _mm256_broadcast_ss(&*xp.add(o[j]));
+                            acc_j[0] = _mm256_fmadd_ps(xb, d0, acc_j[0]);
+                            acc_j[1] = _mm256_fmadd_ps(xb, d1, acc_j[1]);
+                        }
+                        xp = xp.add(pix_stride);
+                        dp = dp.add(s.cout);
+                    }
+                    for (j, acc_j) in acc.iter().enumerate() {
+                        _mm256_storeu_ps(acc_at.add(j * s.cout), acc_j[0]);
+                        _mm256_storeu_ps(acc_at.add(j * s.cout + 8), acc_j[1]);
+                    }
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,368 @@
+//! The encoder's convolutions on this crate's own CPU kernels (`conv_kernels = "native"`):
+//! forward, weight gradient and input gradient of a convolution over a channels-last f32
+//! batch, each image's work on one of the learner's threads.
+//!
+//! Why not libtorch's: on CPUs without native bf16 the update is f32, and there oneDNN's
+//! convolutions run well below the multiply-add peak (on a 2-core AVX2 EPYC, batch 256, two
+//! threads: forward ≈ 50 %, weight gradient 22–30 % of it), while the encoder's convolutions
+//! are most of the update. These kernels hold 12 accumulators in registers and stream the
+//! taps (forward) or the pixels (weight gradient); the input gradient of a stride-1
+//! convolution is the forward kernel over the zero-padded output gradient with the kernel
+//! rotated by 180° and its channels swapped. Only AVX2 + FMA is written; other CPUs use
+//! libtorch.
+
+mod avx2;
+
+use tch::{Device, Kind, Tensor};
+
+/// One convolution's shape (no padding, square stride; input and output channels-last).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ConvShape {
+    /// Input channels.
+    pub cin: usize,
+    /// Input height.
+    pub in_h: usize,
+    /// Input width.
+    pub in_w: usize,
+    /// Output channels (a multiple of 16).
+    pub cout: usize,
+    /// Kernel height and width.
+    pub kernel: usize,
+    /// Stride in both directions.
+    pub stride: usize,
+    /// Output height.
+    pub out_h: usize,
+    /// Output width.
+    pub out_w: usize,
+}
+
+impl ConvShape {
+    /// The shape of a `kernel`×`kernel` convolution with `stride` over `[in_h][in_w][cin]`.
+    pub fn new(
+        cin: usize,
+        in_h: usize,
+        in_w: usize,
+        cout: usize,
+        kernel: usize,
+        stride: usize,
+    ) -> Self {
+        ConvShape {
+            cin,
+            in_h,
+            in_w,
+            cout,
+            kernel,
+            stride,
+            out_h: (in_h - kernel) / stride + 1,
+            out_w: (in_w - kernel) / stride + 1,
+        }
+    }
+
+    /// Floats in one input image.
+    pub fn in_len(&self) -> usize {
+        self.in_h * self.in_w * self.cin
+    }
+
+    /// Floats in one output image.
+    pub fn out_len(&self) -> usize {
+        self.out_h * self.out_w * self.cout
+    }
+
+    /// Input offset of each kernel position (ky, kx), channel 0.
+    fn window_offsets(&self) -> Vec<usize> {
+        (0..self.kernel)
+            .flat_map(|ky| (0..self.kernel).map(move |kx| (ky * self.in_w + kx) * self.cin))
+            .collect()
+    }
+
+    /// Input offset of each tap (ky, kx, ci), padded with zeros (taps whose result is
+    /// dropped) to whole register blocks of the weight-gradient kernel.
+    fn padded_tap_offsets(&self) -> Vec<usize> {
+        let mut taps: Vec<usize> = self
+            .window_offsets()
+            .into_iter()
+            .flat_map(|w| (0..self.cin).map(move |ci| w + ci))
+            .collect();
+        taps.resize(taps.len().div_ceil(avx2::TAP_BLOCK) * avx2::TAP_BLOCK, 0);
+        taps
+    }
+
+    fn taps(&self) -> usize {
+        self.kernel * self.kernel * self.cin
+    }
+
+    /// The same convolution's input gradient, as a forward convolution of the output gradient
+    /// padded by `kernel − 1` on every side.
+    fn input_grad(&self) -> ConvShape {
+        let pad = 2 * (self.kernel - 1);
+        ConvShape::new(
+            self.cout,
+            self.out_h + pad,
+            self.out_w + pad,
+            self.cin,
+            self.kernel,
+            1,
+        )
+    }
+}
+
+/// Why the native kernels cannot run a request.
+#[derive(Debug, thiserror::Error)]
+pub enum NativeConvError {
+    /// This CPU lacks the instructions.
+    #[error("this CPU lacks AVX2 and FMA, which the native convolutions need; use conv_kernels = \"libtorch\"")]
+    Unsupported,
+    /// A tensor is not what the kernels read or write (a bug in the caller).
+    #[error("native convolution: {0}")]
+    Tensor(String),
+    /// A shape the kernels do not cover (a bug in the caller).
+    #[error("native convolution: {0}")]
+    Shape(String),
+}
+
+/// Whether this CPU runs the native kernels.
+pub fn available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// The f32 data of a contiguous CPU tensor.
+fn data(t: &Tensor) -> Result<&[f32], NativeConvError> {
+    check(t)?;
+    // SAFETY: `t` is a contiguous f32 CPU tensor (checked), so its storage holds `numel`
+    // floats from `data_ptr`; the slice borrows `t`, which keeps the storage alive, and no
+    // mutable view of it exists while the kernels read it.
+    Ok(unsafe { std::slice::from_raw_parts(t.data_ptr() as *const f32, t.numel()) })
+}
+
+/// The f32 data of a contiguous CPU tensor, to write.
+fn data_mut(t: &mut Tensor) -> Result<&mut [f32], NativeConvError> {
+    check(t)?;
+    // SAFETY: as in `data`; `t` is borrowed mutably, and the tensors given here are fresh
+    // outputs that share their storage with no other tensor.
+    Ok(unsafe { std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, t.numel()) })
+}
+
+fn check(t: &Tensor) -> Result<(), NativeConvError> {
+    if t.kind() != Kind::Float || t.device() != Device::Cpu || !t.is_contiguous() {
+        return Err(NativeConvError::Tensor(format!(
+            "needs a contiguous f32 CPU tensor, got {:?} on {:?} (contiguous: {})",
+            t.kind(),
+            t.device(),
+            t.is_contiguous()
+        )));
+    }
+    Ok(())
+}
+
+fn host(t: &Tensor) -> Result<Vec<f32>, NativeConvError> {
+    Vec::<f32>::try_from(t.to_kind(Kind::Float).contiguous().flatten(0, -1))
+        .map_err(|e| NativeConvError::Tensor(e.to_string()))
+}
+
+/// PyTorch's `[cout][cin][k][k]` weights as the forward kernel's `[tap = (ky, kx, ci)][cout]`.
+fn pack_forward(s: &ConvShape, w: &[f32]) -> Vec<f32> {
+    let k = s.kernel;
+    let mut packed = vec![0.0; s.taps() * s.cout];
+    for co in 0..s.cout {
+        for ci in 0..s.cin {
+            for ky in 0..k {
+                for kx in 0..k {
+                    packed[((ky * k + kx) * s.cin + ci) * s.cout + co] =
+                        w[((co * s.cin + ci) * k + ky) * k + kx];
+                }
+            }
+        }
+    }
+    packed
+}
+
+/// The weights of the input gradient as a forward convolution (see [`ConvShape::input_grad`]):
+/// `packed[(ky, kx, co)][ci] = w[co][ci][k−1−ky][k−1−kx]`.
+fn pack_input_grad(s: &ConvShape, w: &[f32]) -> Vec<f32> {
+    let k = s.kernel;
+    let mut packed = vec![0.0; s.taps() * s.cout];
+    for co in 0..s.cout {
+        for ci in 0..s.cin {
+            for ky in 0..k {
+                for kx in 0..k {
+                    packed[((ky * k + kx) * s.cout + co) * s.cin + ci] =
+                        w[((co * s.cin + ci) * k + (k - 1 - ky)) * k + (k - 1 - kx)];
+                }
+            }
+        }
+    }
+    packed
+}
+
+/// Splits `batch` images over `threads` scoped threads: `work(first_image, images)`.
+fn over_images<R: Send>(
+    batch: usize,
+    threads: usize,
+    work: impl Fn(usize, usize) -> R + Sync,
+) -> Vec<R> {
+    let threads = threads.clamp(1, batch.max(1));
+    let per = batch.div_ceil(threads);
+    std::thread::scope(|scope| {
+        let work = &work;
+        let handles: Vec<_> = (0..batch)
+            .step_by(per)
+            .skip(1)
+            .map(|first| scope.spawn(move || work(first, per.min(batch - first))))
+            .collect();
+        // The calling thread takes the first share.
+        let mut out = vec![work(0, per.min(batch))];
+        out.extend(handles.into_iter().map(|h| match h.join() {
+            Ok(r) => r,
+            Err(panic) => std::panic::resume_unwind(panic),
+        }));
+        out
+    })
+}
+
+/// Learner threads to use: libtorch's intra-op setting.
+fn threads() -> usize {
+    tch::get_num_threads().max(1) as usize
+}
+
+/// `act(conv(x) + bias)` for a channels-last batch `x` (`[B, in_h, in_w, cin]`, contiguous
+/// f32) with PyTorch-layout `weight` `[cout, cin, k, k]`; returns `[B, out_h, out_w, cout]`.
+pub fn forward(
+    s: &ConvShape,
+    x: &Tensor,
+    weight: &Tensor,
+    bias: &Tensor,
+    relu: bool,
+) -> Result<Tensor, NativeConvError> {
+    run_forward(s, x, &pack_forward(s, &host(weight)?), &host(bias)?, relu)
+}
+
+fn run_forward(
+    s: &ConvShape,
+    x: &Tensor,
+    packed: &[f32],
+    bias: &[f32],
+    relu: bool,
+) -> Result<Tensor, NativeConvError> {
+    if !available() {
+        return Err(NativeConvError::Unsupported);
+    }
+    let batch = batch_of(s, x)?;
+    if !s.cout.is_multiple_of(16) || bias.len() != s.cout || packed.len() != s.taps() * s.cout {
+        return Err(NativeConvError::Shape(format!(
+            "{s:?} with {} weights and {} biases",
+            packed.len(),
+            bias.len()
+        )));
+    }
+    let mut out = Tensor::empty(
+        [batch as i64, s.out_h as i64, s.out_w as i64, s.cout as i64],
+        (Kind::Float, Device::Cpu),
+    );
+    let input = data(x)?;
+    let output = data_mut(&mut out)?;
+    let out_addr = output.as_mut_ptr() as usize;
+    over_images(batch, threads(), |first, n| {
+        let x = &input[first * s.in_len()..(first + n) * s.in_len()];
+        // SAFETY: each call writes the disjoint range of whole output images `first..first+n`
+        // of `output`, which outlives the scoped threads; no other reference writes it.
+        let out = unsafe {
+            std::slice::from_raw_parts_mut(
+                (out_addr as *mut f32).add(first * s.out_len()),
+                n * s.out_len(),
+            )
+        };
+        // SAFETY: `available()` checked AVX2 and FMA; the slices hold `n` whole images and
+        // the weights and biases have the lengths checked above.
+        unsafe { avx2::forward(s, x, packed, bias, relu, out) }
+    });
+    Ok(out)
+}
+
+/// The gradient of the weights, PyTorch's `[cout, cin, k, k]`, from the input `x`
+/// (`[B, in_h, in_w, cin]`) and the output gradient `dy` (`[B, out_h, out_w, cout]`).
+pub fn weight_grad(s: &ConvShape, x: &Tensor, dy: &Tensor) -> Result<Tensor, NativeConvError> {
+    if !available() {
+        return Err(NativeConvError::Unsupported);
+    }
+    let batch = batch_of(s, x)?;
+    if dy.size() != [batch as i64, s.out_h as i64, s.out_w as i64, s.cout as i64]
+        || !s.cout.is_multiple_of(16)
+    {
+        return Err(NativeConvError::Shape(format!(
+            "output gradient {:?} for {s:?}",
+            dy.size()
+        )));
+    }
+    let (input, grad) = (data(x)?, data(dy)?);
+    let taps = s.padded_tap_offsets();
+    let parts = over_images(batch, threads(), |first, n| {
+        let mut dw = vec![0.0f32; taps.len() * s.cout];
+        // SAFETY: `available()` checked AVX2 and FMA; `x` and `dy` hold the same `n` whole
+        // images; every tap offset lies in a kernel window; `dw` is `taps × cout`.
+        unsafe {
+            avx2::weight_grad(
+                s,
+                &input[first * s.in_len()..(first + n) * s.in_len()],
+                &grad[first * s.out_len()..(first + n) * s.out_len()],
+                &taps,
+                &mut dw,
+            )
+        };
+        dw
+    });
+    let k = s.kernel;
+    let mut torch_layout = vec![0.0f32; s.taps() * s.cout];
+    for part in &parts {
+        for co in 0..s.cout {
+            for ci in 0..s.cin {
+                for ky in 0..k {
+                    for kx in 0..k {
+                        torch_layout[((co * s.cin + ci) * k + ky) * k + kx] +=
+                            part[((ky * k + kx) * s.cin + ci) * s.cout + co];
+                    }
+                }
+            }
+        }
+    }
+    Ok(Tensor::from_slice(&torch_layout).view([s.cout as i64, s.cin as i64, k as i64, k as i64]))
+}
+
+/// The gradient of a stride-1 convolution's input, `[B, in_h, in_w, cin]`, from its output
+/// gradient `dy` (`[B, out_h, out_w, cout]`) and PyTorch-layout `weight`.
+pub fn input_grad(s: &ConvShape, dy: &Tensor, weight: &Tensor) -> Result<Tensor, NativeConvError> {
+    if s.stride != 1 || !s.cin.is_multiple_of(16) {
+        return Err(NativeConvError::Shape(format!(
+            "input gradient of {s:?} (needs stride 1 and input channels a multiple of 16)"
+        )));
+    }
+    let pad = (s.kernel - 1) as i64;
+    let padded = dy.constant_pad_nd([0, 0, pad, pad, pad, pad]);
+    let g = s.input_grad();
+    run_forward(
+        &g,
+        &padded,
+        &pack_input_grad(s, &host(weight)?),
+        &vec![0.0; s.cin],
+        false,
+    )
+}
+
+fn batch_of(s: &ConvShape, x: &Tensor) -> Result<usize, NativeConvError> {
+    let size = x.size();
+    match size.as_slice() {
+        [b, h, w, c] if [*h, *w, *c] == [s.in_h as i64, s.in_w as i64, s.cin as i64] => {
+            Ok(*b as usize)
+        }
+        _ => Err(NativeConvError::Shape(format!("input {size:?} for {s:?}"))),
+    }
+}
+
+#[cfg(test)]
+mod tests;

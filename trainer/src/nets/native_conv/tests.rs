@@ -1,0 +1,111 @@
+//! The native kernels against libtorch's convolution and its autograd, on the encoder's
+//! layer kinds (stride 2 from 9 planes, stride 1 at 32 channels) and on odd widths.
+
+use super::*;
+
+/// NCHW ↔ channels-last `[B, H, W, C]`.
+fn nhwc(x: &Tensor) -> Tensor {
+    x.permute([0, 2, 3, 1]).contiguous()
+}
+
+fn nchw(x: &Tensor) -> Tensor {
+    x.permute([0, 3, 1, 2]).contiguous()
+}
+
+fn max_rel(a: &Tensor, b: &Tensor) -> f64 {
+    let scale = b.abs().max().double_value(&[]).max(1e-6);
+    (a - b).abs().max().double_value(&[]) / scale
+}
+
+/// (input channels, height, width, stride) of each case.
+const CASES: [(i64, i64, i64, i64); 4] = [
+    (9, 21, 21, 2),
+    (32, 13, 13, 1),
+    (32, 11, 16, 1),
+    (16, 9, 7, 1),
+];
+
+#[test]
+fn forward_weight_and_input_gradients_match_libtorch() {
+    if !available() {
+        eprintln!("skipped: this CPU lacks AVX2 + FMA");
+        return;
+    }
+    tch::manual_seed(7);
+    for (cin, h, w, stride) in CASES {
+        let shape = ConvShape::new(cin as usize, h as usize, w as usize, 32, 3, stride as usize);
+        let opts = (Kind::Float, Device::Cpu);
+        let x = Tensor::randn([5, cin, h, w], opts)
+            .relu()
+            .set_requires_grad(true);
+        let weight = (Tensor::randn([32, cin, 3, 3], opts) * 0.2).set_requires_grad(true);
+        let bias = Tensor::randn([32], opts).set_requires_grad(true);
+        let y = x.conv2d(&weight, Some(&bias), [stride], [0], [1], 1).relu();
+        let dy = Tensor::randn(y.size(), opts);
+        let grads =
+            Tensor::run_backward(&[(&y * &dy).sum(Kind::Float)], &[&x, &weight], false, false);
+
+        let ours = tch::no_grad(|| {
+            forward(
+                &shape,
+                &nhwc(&x.detach()),
+                &weight.detach(),
+                &bias.detach(),
+                true,
+            )
+            .unwrap()
+        });
+        assert_eq!(ours.size(), nhwc(&y).size());
+        let err = max_rel(&nchw(&ours), &y.detach());
+        assert!(
+            err < 1e-5,
+            "forward {cin}×{h}×{w} s{stride}: relative error {err}"
+        );
+
+        // Through the ReLU, as the encoder's backward does.
+        let dy_pre = nhwc(&(&dy * y.gt(0.0)));
+        let dw = weight_grad(&shape, &nhwc(&x.detach()), &dy_pre).unwrap();
+        let err = max_rel(&dw, &grads[1]);
+        assert!(
+            err < 1e-5,
+            "weight gradient {cin}×{h}×{w} s{stride}: relative error {err}"
+        );
+
+        if stride == 1 {
+            let dx = input_grad(&shape, &dy_pre, &weight.detach()).unwrap();
+            let err = max_rel(&nchw(&dx), &grads[0]);
+            assert!(
+                err < 1e-5,
+                "input gradient {cin}×{h}×{w}: relative error {err}"
+            );
+        } else {
+            assert!(input_grad(&shape, &dy_pre, &weight.detach()).is_err());
+        }
+    }
+}
+
+#[test]
+fn tensors_the_kernels_cannot_read_are_refused() {
+    if !available() {
+        return;
+    }
+    let shape = ConvShape::new(32, 9, 9, 32, 3, 1);
+    let w = Tensor::zeros([32, 32, 3, 3], (Kind::Float, Device::Cpu));
+    let b = Tensor::zeros([32], (Kind::Float, Device::Cpu));
+    let wrong_size = Tensor::zeros([2, 9, 8, 32], (Kind::Float, Device::Cpu));
+    assert!(matches!(
+        forward(&shape, &wrong_size, &w, &b, true),
+        Err(NativeConvError::Shape(_))
+    ));
+    let not_contiguous =
+        Tensor::zeros([2, 32, 9, 9], (Kind::Float, Device::Cpu)).permute([0, 2, 3, 1]);
+    assert!(matches!(
+        forward(&shape, &not_contiguous, &w, &b, true),
+        Err(NativeConvError::Tensor(_))
+    ));
+    let half = Tensor::zeros([2, 9, 9, 32], (Kind::BFloat16, Device::Cpu));
+    assert!(matches!(
+        forward(&shape, &half, &w, &b, true),
+        Err(NativeConvError::Tensor(_))
+    ));
+}
