@@ -207,8 +207,7 @@ impl Encoder {
                 let db = dy.sum_dim_intlist([0, 1, 2].as_slice(), false, Kind::Float);
                 if i > 0 {
                     // Through this conv to its input, then through the ReLU that made it.
-                    let dx = native_conv::input_grad(shape, &dy, &self.convs[i].weight)?;
-                    dy = dx * x.gt(0.0);
+                    dy = native_conv::input_grad(shape, &dy, &self.convs[i].weight, Some(x))?;
                 } else {
                     // Conv 1 ran with W/255 and b − ½ΣW: dL/dW = dL/dW'/255 − ½ dL/db'.
                     dw = dw / 255.0 - db.view([-1, 1, 1, 1]) * 0.5;

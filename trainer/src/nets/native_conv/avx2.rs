@@ -8,7 +8,7 @@
 
 use std::arch::x86_64::*;
 
-use super::ConvShape;
+use super::{ConvShape, Epilogue};
 
 /// Output pixels per register block of the forward kernel, largest first.
 const BLOCKS: [usize; 3] = [6, 5, 4];
@@ -27,28 +27,32 @@ fn block_for(width: usize) -> usize {
         .unwrap_or(1)
 }
 
-/// `out[n][oy][ox][co] = act(bias[co] + Σ_tap x[n][oy·s + ky][ox·s + kx][ci] · w[tap][co])`
+/// `out[n][oy][ox][co] = then(bias[co] + Σ_tap x[n][oy·s + ky][ox·s + kx][ci] · w[tap][co])`
 /// for the images of `x` (and `out`), taps in (ky, kx, ci) order.
 ///
 /// # Safety
 /// The CPU has AVX2 and FMA; `x` holds `x.len() / shape.in_len()` whole images and `out` as
-/// many whole outputs; `w` is `[taps][cout]`, `bias` `cout` long.
+/// many whole outputs (a gate as many as `out`); `w` is `[taps][cout]`, `bias` `cout` long.
 #[target_feature(enable = "avx2,fma")]
 pub unsafe fn forward(
     s: &ConvShape,
     x: &[f32],
     w: &[f32],
     bias: &[f32],
-    relu: bool,
+    then: Epilogue,
     out: &mut [f32],
 ) {
     let window = s.window_offsets();
     let pix_stride = s.stride * s.cin;
     let p = block_for(s.out_w);
-    for (img, out_img) in x
+    let images = x
         .chunks_exact(s.in_len())
-        .zip(out.chunks_exact_mut(s.out_len()))
-    {
+        .zip(out.chunks_exact_mut(s.out_len()));
+    for (n, (img, out_img)) in images.enumerate() {
+        let gate_img = match then {
+            Epilogue::Gate(g) => g.as_ptr().add(n * s.out_len()),
+            _ => std::ptr::null(),
+        };
         for c0 in (0..s.cout).step_by(16) {
             for oy in 0..s.out_h {
                 let mut x0 = 0;
@@ -67,7 +71,12 @@ pub unsafe fn forward(
                         cout: s.cout,
                         bias: bias.as_ptr().add(c0),
                         out: out_img.as_mut_ptr().add((oy * s.out_w + xs0) * s.cout + c0),
-                        relu,
+                        relu: matches!(then, Epilogue::Relu),
+                        gate: if gate_img.is_null() {
+                            gate_img
+                        } else {
+                            gate_img.add((oy * s.out_w + xs0) * s.cout + c0)
+                        },
                     };
                     match p {
                         6 => forward_block::<6>(&a),
@@ -93,6 +102,8 @@ struct Block<'a> {
     bias: *const f32,
     out: *mut f32,
     relu: bool,
+    /// Where not null: each output is kept where this (same layout) is positive, else 0.
+    gate: *const f32,
 }
 
 #[inline]
@@ -118,8 +129,16 @@ unsafe fn forward_block<const P: usize>(a: &Block) {
     let zero = _mm256_setzero_ps();
     for (p, acc_p) in acc.iter().enumerate() {
         for (j, &v) in acc_p.iter().enumerate() {
-            let v = if a.relu { _mm256_max_ps(v, zero) } else { v };
-            _mm256_storeu_ps(a.out.add(p * a.cout + 8 * j), v);
+            let at = p * a.cout + 8 * j;
+            let v = if a.relu {
+                _mm256_max_ps(v, zero)
+            } else if !a.gate.is_null() {
+                let open = _mm256_cmp_ps::<_CMP_GT_OQ>(_mm256_loadu_ps(a.gate.add(at)), zero);
+                _mm256_and_ps(v, open)
+            } else {
+                v
+            };
+            _mm256_storeu_ps(a.out.add(at), v);
         }
     }
 }

@@ -120,6 +120,18 @@ pub enum NativeConvError {
     Shape(String),
 }
 
+/// What the forward kernel does to each sum before storing it.
+#[derive(Debug, Clone, Copy)]
+pub enum Epilogue<'a> {
+    /// Nothing.
+    None,
+    /// ReLU.
+    Relu,
+    /// Keeps it where the tensor of the output's layout holds a positive value, else 0: the
+    /// backward of the ReLU that made that tensor, fused.
+    Gate(&'a [f32]),
+}
+
 /// Whether this CPU runs the native kernels.
 pub fn available() -> bool {
     #[cfg(target_arch = "x86_64")]
@@ -240,7 +252,8 @@ pub fn forward(
     bias: &Tensor,
     relu: bool,
 ) -> Result<Tensor, NativeConvError> {
-    run_forward(s, x, &pack_forward(s, &host(weight)?), &host(bias)?, relu)
+    let then = if relu { Epilogue::Relu } else { Epilogue::None };
+    run_forward(s, x, &pack_forward(s, &host(weight)?), &host(bias)?, then)
 }
 
 fn run_forward(
@@ -248,7 +261,7 @@ fn run_forward(
     x: &Tensor,
     packed: &[f32],
     bias: &[f32],
-    relu: bool,
+    then: Epilogue,
 ) -> Result<Tensor, NativeConvError> {
     if !available() {
         return Err(NativeConvError::Unsupported);
@@ -260,6 +273,14 @@ fn run_forward(
             packed.len(),
             bias.len()
         )));
+    }
+    if let Epilogue::Gate(g) = then {
+        if g.len() != batch * s.out_len() {
+            return Err(NativeConvError::Shape(format!(
+                "a gate of {} values for {batch} outputs of {s:?}",
+                g.len()
+            )));
+        }
     }
     let mut out = Tensor::empty(
         [batch as i64, s.out_h as i64, s.out_w as i64, s.cout as i64],
@@ -278,9 +299,13 @@ fn run_forward(
                 n * s.out_len(),
             )
         };
-        // SAFETY: `available()` checked AVX2 and FMA; the slices hold `n` whole images and
-        // the weights and biases have the lengths checked above.
-        unsafe { avx2::forward(s, x, packed, bias, relu, out) }
+        // SAFETY: `available()` checked AVX2 and FMA; the slices (and the gate's) hold `n`
+        // whole images and the weights and biases have the lengths checked above.
+        let then = match then {
+            Epilogue::Gate(g) => Epilogue::Gate(&g[first * s.out_len()..(first + n) * s.out_len()]),
+            other => other,
+        };
+        unsafe { avx2::forward(s, x, packed, bias, then, out) }
     });
     Ok(out)
 }
@@ -335,8 +360,14 @@ pub fn weight_grad(s: &ConvShape, x: &Tensor, dy: &Tensor) -> Result<Tensor, Nat
 }
 
 /// The gradient of a stride-1 convolution's input, `[B, in_h, in_w, cin]`, from its output
-/// gradient `dy` (`[B, out_h, out_w, cout]`) and PyTorch-layout `weight`.
-pub fn input_grad(s: &ConvShape, dy: &Tensor, weight: &Tensor) -> Result<Tensor, NativeConvError> {
+/// gradient `dy` (`[B, out_h, out_w, cout]`) and PyTorch-layout `weight`; with `relu_output`
+/// (the input itself, when a ReLU made it), the gradient before that ReLU instead.
+pub fn input_grad(
+    s: &ConvShape,
+    dy: &Tensor,
+    weight: &Tensor,
+    relu_output: Option<&Tensor>,
+) -> Result<Tensor, NativeConvError> {
     if s.stride != 1 || !s.cin.is_multiple_of(16) {
         return Err(NativeConvError::Shape(format!(
             "input gradient of {s:?} (needs stride 1 and input channels a multiple of 16)"
@@ -345,12 +376,24 @@ pub fn input_grad(s: &ConvShape, dy: &Tensor, weight: &Tensor) -> Result<Tensor,
     let pad = (s.kernel - 1) as i64;
     let padded = dy.constant_pad_nd([0, 0, pad, pad, pad, pad]);
     let g = s.input_grad();
+    let then = match relu_output {
+        Some(x) if x.size() == [dy.size()[0], s.in_h as i64, s.in_w as i64, s.cin as i64] => {
+            Epilogue::Gate(data(x)?)
+        }
+        Some(x) => {
+            return Err(NativeConvError::Shape(format!(
+                "ReLU output {:?} for the input of {s:?}",
+                x.size()
+            )))
+        }
+        None => Epilogue::None,
+    };
     run_forward(
         &g,
         &padded,
         &pack_input_grad(s, &host(weight)?),
         &vec![0.0; s.cin],
-        false,
+        then,
     )
 }
 

@@ -72,14 +72,22 @@ fn forward_weight_and_input_gradients_match_libtorch() {
         );
 
         if stride == 1 {
-            let dx = input_grad(&shape, &dy_pre, &weight.detach()).unwrap();
+            let dx = input_grad(&shape, &dy_pre, &weight.detach(), None).unwrap();
             let err = max_rel(&nchw(&dx), &grads[0]);
             assert!(
                 err < 1e-5,
                 "input gradient {cin}×{h}×{w}: relative error {err}"
             );
+            // Through the ReLU that made x (x is a ReLU output here), fused.
+            let x_nhwc = nhwc(&x.detach());
+            let gated = input_grad(&shape, &dy_pre, &weight.detach(), Some(&x_nhwc)).unwrap();
+            let err = max_rel(&nchw(&gated), &(&grads[0] * x.gt(0.0)));
+            assert!(
+                err < 1e-5,
+                "gated input gradient {cin}×{h}×{w}: relative error {err}"
+            );
         } else {
-            assert!(input_grad(&shape, &dy_pre, &weight.detach()).is_err());
+            assert!(input_grad(&shape, &dy_pre, &weight.detach(), None).is_err());
         }
     }
 }
