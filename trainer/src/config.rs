@@ -84,8 +84,9 @@ impl Precision {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ConvKernels {
-    /// `libtorch` for now (`native` is opt-in until the whole update is measured faster
-    /// with it). Resolved when a run starts.
+    /// `native` where it was measured faster (f32 on the CPU of an AVX2 + FMA machine
+    /// without AVX-512: 1.09–1.15× the whole update there), else `libtorch`. Resolved when a
+    /// run starts.
     #[default]
     Auto,
     /// libtorch's convolutions (oneDNN on the CPU, cuDNN on CUDA), through autograd.
@@ -100,7 +101,9 @@ impl ConvKernels {
     pub fn resolve(self, device: tch::Device, precision: Precision) -> Result<ConvKernels, String> {
         let fits = device == tch::Device::Cpu && precision != Precision::Bf16;
         match self {
-            // Opt-in until the whole update is measured faster with it.
+            ConvKernels::Auto if fits && native_conv::available() && !cpu_has_avx512f() => {
+                Ok(ConvKernels::Native)
+            }
             ConvKernels::Auto => Ok(ConvKernels::Libtorch),
             ConvKernels::Native if !fits => Err(format!(
                 "conv_kernels = \"native\" computes in f32 on the CPU; this run has device \
@@ -112,6 +115,19 @@ impl ConvKernels {
             }
             k => Ok(k),
         }
+    }
+}
+
+/// Whether this CPU has AVX-512F (where the native kernels have not been measured against
+/// oneDNN's AVX-512 ones).
+fn cpu_has_avx512f() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
     }
 }
 

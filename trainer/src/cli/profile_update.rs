@@ -266,11 +266,12 @@ pub fn run(args: ProfileArgs) -> Result<()> {
     };
     let spec = AgentSpec::from_config(&config, obs, 1);
     println!(
-        "profile-update: batch {}, pixels, {} critic, encoder {:?}{}, MLPs {:?}, {device:?} ({} threads); {} updates after {} warm-up; load average before {}",
+        "profile-update: batch {}, pixels, {} critic, encoder {:?}{}{}, MLPs {:?}, {device:?} ({} threads); {} updates after {} warm-up; load average before {}",
         args.batch,
         args.critic,
         spec.precision,
         if spec.channels_last { " channels-last" } else { "" },
+        if spec.native_convs { " (native conv kernels)" } else { "" },
         spec.mlp_precision,
         tch::get_num_threads(),
         args.updates,

@@ -11,7 +11,7 @@ use tch::Device;
 use crate::agent::{Agent, AgentSpec, Batch};
 use crate::broker::BrokerCursor;
 use crate::checkpoint::{self, Counters, TrainState, CHECKPOINT_FILE};
-use crate::config::{Config, ConfigError, ObsMode};
+use crate::config::{Config, ConfigError, ConvKernels, ObsMode};
 use crate::csv_log::Row;
 use crate::device;
 use crate::env::AgentEnv;
@@ -601,13 +601,18 @@ fn describe(config: &Config, device: Device) -> String {
         n => format!("{n} actors"),
     };
     format!(
-        "{} {:?} obs, {:?} critic, encoder {:?}{}, MLPs {:?}; {actors} on {}",
+        "{} {:?} obs, {:?} critic, encoder {:?}{}{}, MLPs {:?}; {actors} on {}",
         config.task,
         config.obs,
         config.critic,
         config.precision,
         if config.channels_last {
             " channels-last"
+        } else {
+            ""
+        },
+        if config.obs == ObsMode::Pixels && config.conv_kernels == ConvKernels::Native {
+            " (native conv kernels)"
         } else {
             ""
         },
