@@ -298,6 +298,38 @@ fn bf16_mlp_matches_f32_and_still_learns() {
     );
 }
 
+/// Gives the policy's conv biases random values (they start at 0), so that conv 1's folded
+/// bias is checked too.
+fn randomise_conv_biases(policy: &Policy) {
+    tch::no_grad(|| {
+        for (name, mut t) in policy.named_weights() {
+            if name.starts_with("encoder.") && name.ends_with(".bias") {
+                let _ = t.uniform_(-0.2, 0.2);
+            }
+        }
+    });
+}
+
+/// DrQ-v2's `Encoder.forward` written out in libtorch with the policy's weights: obs / 255 −
+/// 0.5, then each conv followed by `then(i, y)` (its ReLU), flattened.
+fn drqv2_encoder(policy: &Policy, obs: &Tensor, then: impl Fn(usize, Tensor) -> Tensor) -> Tensor {
+    let weights = policy.named_weights();
+    let w = |name: &str| {
+        weights
+            .iter()
+            .find(|(k, _)| k == name)
+            .map(|(_, t)| t.shallow_clone())
+            .unwrap()
+    };
+    let mut x = obs.to_kind(Kind::Float) / 255.0 - 0.5;
+    for (layer, (i, stride)) in [(0, 2), (2, 1), (4, 1), (6, 1)].into_iter().enumerate() {
+        let weight = w(&format!("encoder.convnet.{i}.weight"));
+        let bias = w(&format!("encoder.convnet.{i}.bias"));
+        x = then(layer, x.conv2d(&weight, Some(&bias), [stride], [0], [1], 1));
+    }
+    x.reshape([obs.size()[0], -1])
+}
+
 #[test]
 fn encoder_equals_drqv2_normalise_then_convolve() {
     crate::test_threads();
@@ -310,27 +342,8 @@ fn encoder_equals_drqv2_normalise_then_convolve() {
     let policy = Policy::new(spec(pix, CriticKind::Distributional), Device::Cpu);
     let obs = Tensor::randint(256, [2, 9, 84, 84], (Kind::Uint8, Device::Cpu));
     // DrQ-v2's Encoder.forward written out: obs / 255 − 0.5, then conv + ReLU four times.
-    let weights = policy.named_weights();
-    let w = |name: &str| {
-        weights
-            .iter()
-            .find(|(k, _)| k == name)
-            .map(|(_, t)| t.shallow_clone())
-            .unwrap()
-    };
-    // Non-zero biases, so that the folded bias is checked too.
-    tch::no_grad(|| {
-        for i in [0, 2, 4, 6] {
-            let _ = w(&format!("encoder.convnet.{i}.bias")).uniform_(-0.2, 0.2);
-        }
-    });
-    let mut x = obs.to_kind(Kind::Float) / 255.0 - 0.5;
-    for (i, stride) in [(0, 2), (2, 1), (4, 1), (6, 1)] {
-        let weight = w(&format!("encoder.convnet.{i}.weight"));
-        let bias = w(&format!("encoder.convnet.{i}.bias"));
-        x = x.conv2d(&weight, Some(&bias), [stride], [0], [1], 1).relu();
-    }
-    let reference = x.reshape([2, -1]);
+    randomise_conv_biases(&policy);
+    let reference = drqv2_encoder(&policy, &obs, |_, y| y.relu());
     let ours = tch::no_grad(|| policy.encode(&obs));
     let d = max_abs(&(&ours - &reference)) / max_abs(&reference);
     assert!(d < 1e-5, "relative difference {d}");
@@ -391,20 +404,7 @@ fn native_encoder_gradients_equal_autograds() {
     let mut s = spec(pix, CriticKind::Distributional);
     s.native_convs = true;
     let native = Policy::new(s, Device::Cpu);
-    let weights = native.named_weights();
-    let w = |name: &str| {
-        weights
-            .iter()
-            .find(|(k, _)| k == name)
-            .map(|(_, t)| t.shallow_clone())
-            .unwrap()
-    };
-    // Non-zero biases, so that conv 1's folded bias is checked too.
-    tch::no_grad(|| {
-        for i in [0, 2, 4, 6] {
-            let _ = w(&format!("encoder.convnet.{i}.bias")).uniform_(-0.2, 0.2);
-        }
-    });
+    randomise_conv_biases(&native);
     let obs = Tensor::randint(256, [4, 9, 84, 84], (Kind::Uint8, Device::Cpu));
     let (h, tape) = native.encode_for_update(&obs).unwrap();
     let tape = tape.unwrap();
@@ -417,13 +417,7 @@ fn native_encoder_gradients_equal_autograds() {
     let nchw = |t: &Tensor| t.permute([0, 3, 1, 2]);
     let mut masks: Vec<Tensor> = tape.inputs[1..].iter().map(|x| nchw(x).gt(0.0)).collect();
     masks.push(nchw(&tape.last).gt(0.0));
-    let mut x = obs.to_kind(Kind::Float) / 255.0 - 0.5;
-    for ((i, stride), mask) in [(0, 2), (2, 1), (4, 1), (6, 1)].into_iter().zip(&masks) {
-        let weight = w(&format!("encoder.convnet.{i}.weight"));
-        let bias = w(&format!("encoder.convnet.{i}.bias"));
-        x = x.conv2d(&weight, Some(&bias), [stride], [0], [1], 1) * mask;
-    }
-    let reference = x.reshape([4, -1]);
+    let reference = drqv2_encoder(&native, &obs, |i, y| y * &masks[i]);
     let d = max_abs(&(&h - &reference)) / max_abs(&reference);
     assert!(d < 1e-5, "h: relative difference {d}");
     let dh = Tensor::randn(h.size(), (Kind::Float, Device::Cpu));

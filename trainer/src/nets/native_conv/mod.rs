@@ -178,20 +178,32 @@ fn host(t: &Tensor) -> Result<Vec<f32>, NativeConvError> {
         .map_err(|e| NativeConvError::Tensor(e.to_string()))
 }
 
-/// PyTorch's `[cout][cin][k][k]` weights as the forward kernel's `[tap = (ky, kx, ci)][cout]`.
-fn pack_forward(s: &ConvShape, w: &[f32]) -> Vec<f32> {
+/// Calls `f(co, ci, ky, kx, i)` for every weight, `i` its index in PyTorch's
+/// `[cout][cin][k][k]` layout.
+fn each_weight(s: &ConvShape, mut f: impl FnMut(usize, usize, usize, usize, usize)) {
     let k = s.kernel;
-    let mut packed = vec![0.0; s.taps() * s.cout];
     for co in 0..s.cout {
         for ci in 0..s.cin {
             for ky in 0..k {
                 for kx in 0..k {
-                    packed[((ky * k + kx) * s.cin + ci) * s.cout + co] =
-                        w[((co * s.cin + ci) * k + ky) * k + kx];
+                    f(co, ci, ky, kx, ((co * s.cin + ci) * k + ky) * k + kx);
                 }
             }
         }
     }
+}
+
+/// The index of weight (co, ci, ky, kx) in the forward kernel's `[tap = (ky, kx, ci)][cout]`.
+fn forward_index(s: &ConvShape, co: usize, ci: usize, ky: usize, kx: usize) -> usize {
+    ((ky * s.kernel + kx) * s.cin + ci) * s.cout + co
+}
+
+/// PyTorch's weights as the forward kernel's.
+fn pack_forward(s: &ConvShape, w: &[f32]) -> Vec<f32> {
+    let mut packed = vec![0.0; s.taps() * s.cout];
+    each_weight(s, |co, ci, ky, kx, i| {
+        packed[forward_index(s, co, ci, ky, kx)] = w[i]
+    });
     packed
 }
 
@@ -200,16 +212,9 @@ fn pack_forward(s: &ConvShape, w: &[f32]) -> Vec<f32> {
 fn pack_input_grad(s: &ConvShape, w: &[f32]) -> Vec<f32> {
     let k = s.kernel;
     let mut packed = vec![0.0; s.taps() * s.cout];
-    for co in 0..s.cout {
-        for ci in 0..s.cin {
-            for ky in 0..k {
-                for kx in 0..k {
-                    packed[((ky * k + kx) * s.cout + co) * s.cin + ci] =
-                        w[((co * s.cin + ci) * k + (k - 1 - ky)) * k + (k - 1 - kx)];
-                }
-            }
-        }
-    }
+    each_weight(s, |co, ci, ky, kx, i| {
+        packed[(((k - 1 - ky) * k + (k - 1 - kx)) * s.cout + co) * s.cin + ci] = w[i]
+    });
     packed
 }
 
@@ -345,16 +350,9 @@ pub fn weight_grad(s: &ConvShape, x: &Tensor, dy: &Tensor) -> Result<Tensor, Nat
     let k = s.kernel;
     let mut torch_layout = vec![0.0f32; s.taps() * s.cout];
     for part in &parts {
-        for co in 0..s.cout {
-            for ci in 0..s.cin {
-                for ky in 0..k {
-                    for kx in 0..k {
-                        torch_layout[((co * s.cin + ci) * k + ky) * k + kx] +=
-                            part[((ky * k + kx) * s.cin + ci) * s.cout + co];
-                    }
-                }
-            }
-        }
+        each_weight(s, |co, ci, ky, kx, i| {
+            torch_layout[i] += part[forward_index(s, co, ci, ky, kx)]
+        });
     }
     Ok(Tensor::from_slice(&torch_layout).view([s.cout as i64, s.cin as i64, k as i64, k as i64]))
 }
