@@ -121,12 +121,7 @@ impl Encoder {
         }
         for (i, conv) in self.convs.iter().enumerate() {
             x = if i == 0 {
-                let w = &conv.weight / 255.0;
-                let b = &conv.bias
-                    - conv
-                        .weight
-                        .sum_dim_intlist([1, 2, 3].as_slice(), false, Kind::Float)
-                        * 0.5;
+                let (w, b) = self.folded_first();
                 Conv3x3::apply(&x, &w, &b, conv.stride, kind, self.channels_last)
             } else {
                 conv.forward(&x, kind, self.channels_last)

@@ -8,13 +8,10 @@
 
 use std::arch::x86_64::*;
 
-use super::{ConvShape, Epilogue};
+use super::{ConvShape, Epilogue, TAP_BLOCK};
 
 /// Output pixels per register block of the forward kernel, largest first.
 const BLOCKS: [usize; 3] = [6, 5, 4];
-
-/// Taps per register block of the weight-gradient kernel.
-pub const TAP_BLOCK: usize = 6;
 
 /// Of [`BLOCKS`], the one computing the fewest pixels for a row of `width` (the last block of
 /// a row overlaps the one before), or 1 for rows narrower than every block.

@@ -1,19 +1,23 @@
 //! The encoder's convolutions on this crate's own CPU kernels (`conv_kernels = "native"`):
 //! forward, weight gradient and input gradient of a convolution over a channels-last f32
-//! batch, each image's work on one of the learner's threads.
+//! batch, each thread taking a share of the batch's images.
 //!
-//! Why not libtorch's: on CPUs without native bf16 the update is f32, and there oneDNN's
-//! convolutions run well below the multiply-add peak (on a 2-core AVX2 EPYC, batch 256, two
-//! threads: forward ≈ 50 %, weight gradient 22–30 % of it), while the encoder's convolutions
-//! are most of the update. These kernels hold 12 accumulators in registers and stream the
-//! taps (forward) or the pixels (weight gradient); the input gradient of a stride-1
-//! convolution is the forward kernel over the zero-padded output gradient with the kernel
-//! rotated by 180° and its channels swapped. Only AVX2 + FMA is written; other CPUs use
-//! libtorch.
+//! Why: on CPUs without native bf16 the update is f32 and nearly all of it is the encoder's
+//! convolutions; there oneDNN's forwards run near the CPU's peak but its backwards well below
+//! it, and on a 2-core AVX2 EPYC these kernels made the whole update 1.09–1.15× faster
+//! (trainer README, "Our own convolution kernels on AVX2"). They hold 12 accumulators in
+//! registers and stream the taps (forward) or the pixels (weight gradient); the input gradient
+//! of a stride-1 convolution is the forward kernel over the zero-padded output gradient with
+//! the kernel rotated by 180° and its channels swapped. Only AVX2 + FMA is written; other CPUs
+//! use libtorch.
 
+#[cfg(target_arch = "x86_64")]
 mod avx2;
 
 use tch::{Device, Kind, Tensor};
+
+/// Taps per register block of the weight-gradient kernel.
+const TAP_BLOCK: usize = 6;
 
 /// One convolution's shape (no padding, square stride; input and output channels-last).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -83,7 +87,7 @@ impl ConvShape {
             .into_iter()
             .flat_map(|w| (0..self.cin).map(move |ci| w + ci))
             .collect();
-        taps.resize(taps.len().div_ceil(avx2::TAP_BLOCK) * avx2::TAP_BLOCK, 0);
+        taps.resize(taps.len().div_ceil(TAP_BLOCK) * TAP_BLOCK, 0);
         taps
     }
 
@@ -304,13 +308,17 @@ fn run_forward(
                 n * s.out_len(),
             )
         };
-        // SAFETY: `available()` checked AVX2 and FMA; the slices (and the gate's) hold `n`
-        // whole images and the weights and biases have the lengths checked above.
         let then = match then {
             Epilogue::Gate(g) => Epilogue::Gate(&g[first * s.out_len()..(first + n) * s.out_len()]),
             other => other,
         };
-        unsafe { avx2::forward(s, x, packed, bias, then, out) }
+        // (Off x86-64 `available()` is false and nothing reaches here.)
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `available()` checked AVX2 and FMA; the slices (and the gate's) hold `n`
+        // whole images and the weights and biases have the lengths checked above.
+        unsafe {
+            avx2::forward(s, x, packed, bias, then, out)
+        }
     });
     Ok(out)
 }
@@ -334,6 +342,7 @@ pub fn weight_grad(s: &ConvShape, x: &Tensor, dy: &Tensor) -> Result<Tensor, Nat
     let taps = s.padded_tap_offsets();
     let parts = over_images(batch, threads(), |first, n| {
         let mut dw = vec![0.0f32; taps.len() * s.cout];
+        #[cfg(target_arch = "x86_64")]
         // SAFETY: `available()` checked AVX2 and FMA; `x` and `dy` hold the same `n` whole
         // images; every tap offset lies in a kernel window; `dw` is `taps × cout`.
         unsafe {
