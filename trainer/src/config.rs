@@ -80,36 +80,38 @@ impl Precision {
     }
 }
 
-/// Which kernels run the conv encoder on the CPU.
+/// Which kernels run the conv encoder where it runs on the CPU: the learner on a CPU device,
+/// and the actors' and evaluations' policies on any (a CUDA learner uses cuDNN whatever this
+/// says).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ConvKernels {
-    /// `native` where it was measured faster (f32 on the CPU of an AVX2 + FMA machine
-    /// without AVX-512: 1.09–1.15× the whole update there), else `libtorch`. Resolved when a
-    /// run starts.
+    /// `native` where it was measured faster (f32 on an AVX2 + FMA CPU without AVX-512: the
+    /// whole update 1.09–1.15× faster there), else `libtorch`. Resolved on the machine that
+    /// runs, so a run resumed elsewhere picks again.
     #[default]
     Auto,
-    /// libtorch's convolutions (oneDNN on the CPU, cuDNN on CUDA), through autograd.
+    /// libtorch's convolutions (oneDNN on the CPU), through autograd.
     Libtorch,
-    /// This crate's AVX2 kernels (`nets::native_conv`): f32, CPU only.
+    /// This crate's AVX2 kernels (`nets::native_conv`): f32 only.
     Native,
 }
 
 impl ConvKernels {
-    /// `Auto` made concrete for `device` and the (resolved) encoder `precision`; an explicit
+    /// `Auto` made concrete for this CPU and the (resolved) encoder `precision`; an explicit
     /// `native` where it cannot run is an error naming why.
-    pub fn resolve(self, device: tch::Device, precision: Precision) -> Result<ConvKernels, String> {
-        let fits = device == tch::Device::Cpu && precision != Precision::Bf16;
+    pub fn resolve(self, precision: Precision) -> Result<ConvKernels, String> {
+        let f32 = precision != Precision::Bf16;
         match self {
-            ConvKernels::Auto if fits && native_conv::available() && !cpu_has_avx512f() => {
+            ConvKernels::Auto if f32 && native_conv::available() && !cpu_has_avx512f() => {
                 Ok(ConvKernels::Native)
             }
             ConvKernels::Auto => Ok(ConvKernels::Libtorch),
-            ConvKernels::Native if !fits => Err(format!(
-                "conv_kernels = \"native\" computes in f32 on the CPU; this run has device \
-                 {device:?} and precision {precision:?} (use precision = \"f32\" on the CPU, or \
-                 conv_kernels = \"libtorch\")"
-            )),
+            ConvKernels::Native if !f32 => Err(
+                "conv_kernels = \"native\" computes in f32, and this run's encoder precision is \
+                 bf16: set precision = \"f32\", or conv_kernels = \"libtorch\" (or auto)"
+                    .to_string(),
+            ),
             ConvKernels::Native if !native_conv::available() => {
                 Err(native_conv::NativeConvError::Unsupported.to_string())
             }
@@ -605,6 +607,28 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn conv_kernels_resolve_per_cpu_and_refuse_native_where_it_cannot_run() {
+        let native_here = native_conv::available() && !cpu_has_avx512f();
+        let auto = ConvKernels::Auto.resolve(Precision::F32).unwrap();
+        assert_eq!(auto == ConvKernels::Native, native_here);
+        // bf16 is libtorch's; an explicit native says what to change.
+        assert_eq!(
+            ConvKernels::Auto.resolve(Precision::Bf16),
+            Ok(ConvKernels::Libtorch)
+        );
+        let e = ConvKernels::Native.resolve(Precision::Bf16).unwrap_err();
+        assert!(e.contains("precision") && e.contains("libtorch"), "{e}");
+        assert_eq!(
+            ConvKernels::Libtorch.resolve(Precision::F32),
+            Ok(ConvKernels::Libtorch)
+        );
+        // The run keeps the choice, so a resumed run picks again on its machine.
+        let config = resolve(&[]).unwrap();
+        assert_eq!(config.conv_kernels, ConvKernels::Auto);
+        assert!(resolve(&["conv_kernels=\"fast\""]).is_err());
+    }
 
     fn resolve(sets: &[&str]) -> Result<Config, ConfigError> {
         Config::resolve(&UserLayers {

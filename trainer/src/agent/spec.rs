@@ -31,7 +31,8 @@ pub struct AgentSpec {
     pub mlp_precision: Precision,
     /// Encoder memory format.
     pub channels_last: bool,
-    /// The encoder's convolutions on the native kernels (`conv_kernels`, resolved).
+    /// The encoder's convolutions on the native kernels where it runs on the CPU
+    /// (`conv_kernels`, resolved).
     pub native_convs: bool,
 }
 
@@ -63,7 +64,7 @@ impl AgentSpec {
             // `native` where it cannot run was refused when the run started.
             native_convs: config
                 .conv_kernels
-                .resolve(tch::Device::Cpu, config.precision.resolve(tch::Device::Cpu))
+                .resolve(config.precision.resolve(tch::Device::Cpu))
                 == Ok(ConvKernels::Native),
         }
     }

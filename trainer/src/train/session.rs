@@ -110,9 +110,10 @@ impl Session {
         // The run records the precisions it really used.
         config.precision = config.precision.resolve(device);
         config.mlp_precision = config.mlp_precision.resolve(device);
-        config.conv_kernels = config
+        // Checked here, resolved per machine (the run keeps the choice, not the answer).
+        config
             .conv_kernels
-            .resolve(device, config.precision)
+            .resolve(config.precision)
             .map_err(|reason| ConfigError::Value {
                 key: "conv_kernels",
                 reason,
@@ -611,7 +612,10 @@ fn describe(config: &Config, device: Device) -> String {
         } else {
             ""
         },
-        if config.obs == ObsMode::Pixels && config.conv_kernels == ConvKernels::Native {
+        if config.obs == ObsMode::Pixels
+            && device == Device::Cpu
+            && config.conv_kernels.resolve(config.precision) == Ok(ConvKernels::Native)
+        {
             " (native conv kernels)"
         } else {
             ""

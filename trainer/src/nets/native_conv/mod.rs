@@ -114,7 +114,7 @@ impl ConvShape {
 #[derive(Debug, thiserror::Error)]
 pub enum NativeConvError {
     /// This CPU lacks the instructions.
-    #[error("this CPU lacks AVX2 and FMA, which the native convolutions need; use conv_kernels = \"libtorch\"")]
+    #[error("this CPU lacks AVX2 and FMA, which the native convolutions need; set conv_kernels = \"auto\" or \"libtorch\" (on a resumed run: --set conv_kernels=auto)")]
     Unsupported,
     /// A tensor is not what the kernels read or write (a bug in the caller).
     #[error("native convolution: {0}")]
