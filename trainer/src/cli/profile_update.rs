@@ -301,7 +301,13 @@ pub fn run(args: ProfileArgs) -> Result<()> {
         .find(|r| r.table == "peak")
         .and_then(gflops)
         .unwrap_or(f64::NAN);
-    println!("\n| layer, alone at the update's shapes | ms (median) | GFLOP | GFLOP/s | of f32 matmul peak |\n|---|---|---|---|---|");
+    // The layers alone are libtorch's whatever the update used.
+    let kernels = if spec.native_convs {
+        " (libtorch's kernels; the update above used the native ones)"
+    } else {
+        ""
+    };
+    println!("\n| layer, alone at the update's shapes{kernels} | ms (median) | GFLOP | GFLOP/s | of f32 matmul peak |\n|---|---|---|---|---|");
     for r in rows.iter().filter(|r| r.table == "layer") {
         let g = gflops(r).unwrap_or(f64::NAN);
         println!(
