@@ -34,7 +34,7 @@ pub struct ProfileArgs {
     /// Critic kind.
     #[arg(long, default_value = "distributional", value_parser = ["distributional", "scalar"])]
     critic: String,
-    /// Compute variant as bench-update names them (f32, bf16, f32-cl, bf16-cl, +mlp16); default:
+    /// Compute variant as bench-update names them (f32, bf16, f32-cl, bf16-cl, f32-native, +mlp16); default:
     /// what the training defaults resolve to on this CPU.
     #[arg(long)]
     variant: Option<String>,
