@@ -87,7 +87,7 @@ impl Precision {
 #[serde(rename_all = "lowercase")]
 pub enum ConvKernels {
     /// `native` where it was measured faster (f32 on an AVX2 + FMA CPU without AVX-512: the
-    /// whole update 1.09–1.15× faster there), else `libtorch`. Resolved on the machine that
+    /// whole update 1.08–1.15× faster there), else `libtorch`. Resolved on the machine that
     /// runs, so a run resumed elsewhere picks again.
     #[default]
     Auto,

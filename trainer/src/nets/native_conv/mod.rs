@@ -4,7 +4,7 @@
 //!
 //! Why: on CPUs without native bf16 the update is f32 and nearly all of it is the encoder's
 //! convolutions; there oneDNN's forwards run near the CPU's peak but its backwards well below
-//! it, and on a 2-core AVX2 EPYC these kernels made the whole update 1.09–1.15× faster
+//! it, and on a 2-core AVX2 EPYC these kernels made the whole update 1.08–1.15× faster
 //! (trainer README, "Our own convolution kernels on AVX2"). They hold 12 accumulators in
 //! registers and stream the taps (forward) or the pixels (weight gradient); the input gradient
 //! of a stride-1 convolution is the forward kernel over the zero-padded output gradient with
