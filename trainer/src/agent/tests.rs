@@ -5,6 +5,13 @@ use crate::config::{CriticKind, Precision};
 use crate::distributional::Support;
 use crate::obs_shape::ObsShape;
 
+/// DrQ-v2's pixel observations: 3 stacked 84×84 RGB frames.
+const PIXELS: ObsShape = ObsShape::Pixels {
+    stack: 3,
+    height: 84,
+    width: 84,
+};
+
 fn spec(obs: ObsShape, critic: CriticKind) -> AgentSpec {
     AgentSpec {
         obs,
@@ -73,11 +80,7 @@ fn ema_moves_the_target_by_tau() {
 fn init_is_orthogonal_with_the_right_gains_and_zero_biases() {
     crate::test_threads();
     tch::manual_seed(2);
-    let pix = ObsShape::Pixels {
-        stack: 3,
-        height: 84,
-        width: 84,
-    };
+    let pix = PIXELS;
     let agent = Agent::new(spec(pix, CriticKind::Distributional), Device::Cpu);
     let eye = |n: i64| Tensor::eye(n, (Kind::Float, Device::Cpu));
     for (name, t) in agent.state_tensors() {
@@ -228,11 +231,7 @@ fn state_round_trip_gives_identical_next_updates() {
 fn bf16_and_channels_last_encoders_match_f32() {
     crate::test_threads();
     tch::manual_seed(7);
-    let pix = ObsShape::Pixels {
-        stack: 3,
-        height: 84,
-        width: 84,
-    };
+    let pix = PIXELS;
     let base = Policy::new(spec(pix, CriticKind::Distributional), Device::Cpu);
     let obs = Tensor::randint(256, [3, 9, 84, 84], (Kind::Uint8, Device::Cpu));
     let h = tch::no_grad(|| base.encode(&obs));
@@ -334,11 +333,7 @@ fn drqv2_encoder(policy: &Policy, obs: &Tensor, then: impl Fn(usize, Tensor) -> 
 fn encoder_equals_drqv2_normalise_then_convolve() {
     crate::test_threads();
     tch::manual_seed(9);
-    let pix = ObsShape::Pixels {
-        stack: 3,
-        height: 84,
-        width: 84,
-    };
+    let pix = PIXELS;
     let policy = Policy::new(spec(pix, CriticKind::Distributional), Device::Cpu);
     let obs = Tensor::randint(256, [2, 9, 84, 84], (Kind::Uint8, Device::Cpu));
     // DrQ-v2's Encoder.forward written out: obs / 255 − 0.5, then conv + ReLU four times.
@@ -396,11 +391,7 @@ fn native_encoder_gradients_equal_autograds() {
         return;
     }
     tch::manual_seed(10);
-    let pix = ObsShape::Pixels {
-        stack: 3,
-        height: 84,
-        width: 84,
-    };
+    let pix = PIXELS;
     let mut s = spec(pix, CriticKind::Distributional);
     s.native_convs = true;
     let native = Policy::new(s, Device::Cpu);
@@ -444,11 +435,7 @@ fn native_encoder_updates_as_libtorchs_does() {
         return;
     }
     tch::manual_seed(11);
-    let pix = ObsShape::Pixels {
-        stack: 3,
-        height: 84,
-        width: 84,
-    };
+    let pix = PIXELS;
     let mut torch_agent = Agent::new(spec(pix, CriticKind::Distributional), Device::Cpu);
     let mut s = spec(pix, CriticKind::Distributional);
     s.native_convs = true;
