@@ -14,8 +14,6 @@ autocast=${AUTOCAST:-none}
 LIBTORCH=${LIBTORCH:-$(./scripts/setup | sed -n 's/^LIBTORCH=//p')}
 export LIBTORCH
 python=$(trainer/bench/setup_torch_venv.sh | tail -1)
-# The peer imports hydra (and omegaconf through its utils).
-"$python" -c "import hydra" 2>/dev/null || "$python" -m pip install -q --disable-pip-version-check hydra-core
 cargo build --release -p trainer
 trainer=${CARGO_TARGET_DIR:-target}/release/trainer
 keep=(env MALLOC_MMAP_THRESHOLD_=1073741824 MALLOC_TRIM_THRESHOLD_=2147483647)

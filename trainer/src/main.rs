@@ -46,6 +46,9 @@ enum Command {
     /// Check that a faster precision (default: bf16 channels-last encoder) learns as f32 does:
     /// same batches side by side, against the spread that other batches cause.
     PrecisionCheck(cli::precision_check::PrecisionArgs),
+    /// Record a few DrQ-v2 (scalar critic) updates on real pixel batches with everything
+    /// needed to replay them through DrQ-v2's own update (trainer/bench/drqv2_parity.sh).
+    ParityBundle(cli::parity_bundle::ParityBundleArgs),
     /// Serve one pixel env over stdin/stdout for an actor process (internal).
     #[command(name = trainer::env::ENV_WORKER_SUBCOMMAND, hide = true)]
     EnvWorker,
@@ -99,6 +102,7 @@ fn main() -> Result<()> {
         Command::Export(args) => cli::export_cmd::run(args)?,
         Command::Compare(args) => cli::compare_cmd::run(args)?,
         Command::PrecisionCheck(args) => cli::precision_check::run(args)?,
+        Command::ParityBundle(args) => cli::parity_bundle::run(args)?,
         // stdout carries the protocol: nothing else may print to it.
         Command::EnvWorker => {
             cli::stop_signals::ignore_in_env_worker();

@@ -6,6 +6,7 @@ pub mod bench_update;
 pub mod compare_cmd;
 pub mod config_args;
 pub mod export_cmd;
+pub mod parity_bundle;
 pub mod precision_check;
 pub mod profile_update;
 pub mod stop_signals;

@@ -146,7 +146,11 @@ fn mean_abs_diff(x: &Tensor, y: &Tensor) -> Result<f64> {
 
 /// Fills a replay with `episodes` episodes of uniformly random actions; also gives the
 /// environment's observation shape and action size.
-fn collect(config: &Config, episodes: usize, seed: u64) -> Result<(Replay, ObsShape, usize)> {
+pub(super) fn collect(
+    config: &Config,
+    episodes: usize,
+    seed: u64,
+) -> Result<(Replay, ObsShape, usize)> {
     let mut env = make_env(config, false).context("building the pixel environment")?;
     let layout = env.obs_shape();
     let action_dim = env.action_dim();
