@@ -54,6 +54,18 @@ pub struct ParityBundleArgs {
     out: PathBuf,
 }
 
+/// (channels of the stack, height, width) of pixel observations.
+fn pixel_dims(layout: ObsShape) -> Result<(usize, usize, usize)> {
+    match layout {
+        ObsShape::Pixels {
+            stack,
+            height,
+            width,
+        } => Ok((stack * FRAME_CHANNELS, height, width)),
+        ObsShape::State { .. } => anyhow::bail!("the parity bundle is for pixel observations"),
+    }
+}
+
 /// The pixel stacks of `obs` with a per-sample shift drawn from `rng`, and those shifts as
 /// `f32[B, 2]` (dx, dy), the form DrQ-v2's `RandomShiftsAug` draws them in.
 fn shift_batch(
@@ -62,15 +74,7 @@ fn shift_batch(
     size: usize,
     rng: &mut Rng,
 ) -> Result<(Vec<u8>, Vec<f32>)> {
-    let ObsShape::Pixels {
-        stack,
-        height,
-        width,
-    } = layout
-    else {
-        anyhow::bail!("the parity bundle is for pixel observations");
-    };
-    let channels = stack * FRAME_CHANNELS;
+    let (channels, height, width) = pixel_dims(layout)?;
     let len = channels * height * width;
     let mut out = vec![0u8; obs.len()];
     let mut shifts = Vec::with_capacity(2 * size);
@@ -142,14 +146,7 @@ pub fn run(args: ParityBundleArgs) -> Result<()> {
     }
     tch::manual_seed(args.seed as i64);
     let mut agent = Agent::new(spec, Device::Cpu);
-    let ObsShape::Pixels {
-        stack,
-        height,
-        width,
-    } = layout
-    else {
-        anyhow::bail!("the parity bundle is for pixel observations");
-    };
+    let (channels, height, width) = pixel_dims(layout)?;
     let mut bundle: Vec<(String, Tensor)> = vec![
         ("config.lr".into(), scalar(spec.lr)),
         ("config.critic_tau".into(), scalar(spec.critic_tau)),
@@ -159,7 +156,7 @@ pub fn run(args: ParityBundleArgs) -> Result<()> {
         ("config.updates".into(), scalar(args.updates as f64)),
         (
             "config.obs_shape".into(),
-            Tensor::from_slice(&[(stack * FRAME_CHANNELS) as f64, height as f64, width as f64]),
+            Tensor::from_slice(&[channels as f64, height as f64, width as f64]),
         ),
         ("config.action_dim".into(), scalar(action_dim as f64)),
     ];
@@ -191,12 +188,7 @@ pub fn run(args: ParityBundleArgs) -> Result<()> {
     let schedule = config.schedule()?;
     let mut rng = Rng::new(args.seed.wrapping_mul(2).wrapping_add(1));
     let (b, a) = (args.batch as i64, action_dim as i64);
-    let obs_shape = [
-        b,
-        (stack * FRAME_CHANNELS) as i64,
-        height as i64,
-        width as i64,
-    ];
+    let obs_shape = [b, channels as i64, height as i64, width as i64];
     for i in 1..=args.updates {
         let std = schedule.value(config.seed_steps() + 2 * i as u64);
         // Unshifted, so that DrQ-v2's own augmentation can be fed the shifts we draw here.
