@@ -15,7 +15,7 @@ update, as the error of our step relative to the peer's (‖Δours − Δpeer‖
 initial), against the peer's update in float64 (the exact answer to float32's precision), beside
 the peer's own float32 update against the same: an implementation as exact as DrQ-v2's own is
 as far from the float64 answer as DrQ-v2 is. Prints markdown tables; with --csv writes one row
-per tensor (ours against the float32 peer).
+per tensor.
 
     python drqv2_parity.py BUNDLE.npz [--threads 2] [--csv parity.csv]
 """
@@ -105,8 +105,9 @@ class Feed:
 def run_peer(bundle, threads, exact=False):
     """DrQ-v2's agent from our initial weights through every update of the bundle. Returns the
     per-update metrics and our-layout weights after the first and the last update. `exact`:
-    its networks, optimiser states and batch in float64 (its augmentation still runs in float32,
-    as `update` casts the pixels with `.float()`; the shifts land on pixel centres either way)."""
+    its networks, optimiser states, batch and augmentation in float64 (`update` casts the
+    pixels with `.float()`, exact for u8; its grid is then built in float64, where its samples
+    land on pixel centres to ~1e-13 px, so its augmentation is the exact crop)."""
     torch.set_num_threads(threads)
     c, h, w = (int(x) for x in bundle["config.obs_shape"])
     ours0 = {k[len("init."):]: v for k, v in bundle.items() if k.startswith("init.")}
@@ -130,7 +131,7 @@ def run_peer(bundle, threads, exact=False):
         for prefix in MODULES:
             peer_module(agent, prefix).double()  # in place: the optimisers keep their params
         augment = agent.aug
-        agent.aug = lambda x: augment(x).double()
+        agent.aug = lambda x: augment(x.double())
     feed = Feed()
     metrics, snapshots = [], {}
     updates = int(bundle["config.updates"][0])
@@ -169,16 +170,19 @@ def step_error(ours, peer, init):
     return rel, d_ours - d_peer
 
 
-def compare(bundle, snapshots, lr):
-    """Rows (snapshot, tensor, relative step error, elements differing by > lr/2, elements)."""
+def compare(ours, peer, exact, init, lr):
+    """Per snapshot and tensor: the relative step error from the exact update and the number of
+    elements whose step is more than lr/2 from the exact one, for ours and for the peer; each
+    argument maps snapshot → (our name → array), `init` our name → array."""
     rows = []
-    for snap, peer in snapshots.items():
-        for name in sorted(peer):
-            ours = bundle[f"{snap}.{name}"].astype(np.float64)
-            init = bundle[f"init.{name}"].astype(np.float64)
-            rel, diff = step_error(ours, peer[name], init)
-            rows.append((snap, name, rel, int((np.abs(diff) > lr / 2).sum()), diff.size,
-                         np.abs(diff).max()))
+    for snap, reference in exact.items():
+        for name in sorted(reference):
+            row = [snap, name, reference[name].size]
+            for candidate in (ours, peer):
+                rel, diff = step_error(candidate[snap][name].astype(np.float64), reference[name],
+                                       init[name].astype(np.float64))
+                row += [rel, int((np.abs(diff) > lr / 2).sum())]
+            rows.append(row)
     return rows
 
 
@@ -233,19 +237,21 @@ def main():
             cells.append(f"{module_error(peer[snap], exact[snap], init, module):.2e}")
         print(f"| {module} | " + " | ".join(cells) + " |")
 
-    rows = compare(bundle, peer, lr)
-    flipped = sum(r[3] for r in rows if r[0] == "after_first")
-    total = sum(r[4] for r in rows if r[0] == "after_first")
-    print(f"\nours vs DrQ-v2 after update 1: {flipped} of {total} weights took a step differing "
-          f"by more than lr/2 = {lr / 2:.0e} (Adam's first step is ±lr wherever a gradient is "
-          "not within rounding of zero)")
+    ours = {snap: snapshot(snap) for snap in exact}
+    rows = compare(ours, peer, exact, init, lr)
+    total = sum(r[2] for r in rows if r[0] == "after_first")
+    flips = [sum(r[k] for r in rows if r[0] == "after_first") for k in (4, 6)]
+    print(f"\nafter update 1, weights whose step is more than lr/2 = {lr / 2:.0e} from the exact "
+          f"one (of {total}): ours {flips[0]}, DrQ-v2 {flips[1]} (Adam's first step is ±lr "
+          "wherever a gradient is not zero: these are gradients within rounding of zero)")
     if a.csv:
         with open(a.csv, "w", newline="") as f:
             out = csv.writer(f)
-            out.writerow(["snapshot", "tensor", "relative_step_error_vs_drqv2",
-                          "elements_off_by_half_lr", "elements", "max_abs_difference"])
+            out.writerow(["snapshot", "tensor", "elements", "ours_step_error_vs_exact",
+                          "ours_elements_off_by_half_lr", "drqv2_step_error_vs_exact",
+                          "drqv2_elements_off_by_half_lr"])
             for r in rows:
-                out.writerow([r[0], r[1], f"{r[2]:.6e}", r[3], r[4], f"{r[5]:.6e}"])
+                out.writerow([r[0], r[1], r[2], f"{r[3]:.6e}", r[4], f"{r[5]:.6e}", r[6]])
         print(f"wrote {a.csv}")
 
 
