@@ -10,11 +10,12 @@ exactly the two shifts and two noise tensors DrQ-v2's code draws). Everything el
 code: augmentation by grid_sample, encoder, critic and actor losses, its Adam (torch.optim),
 its EMA of the target critic.
 
-Compared: the losses, Q and target of every update, and every weight after the first and the last
-update, as the error of our step relative to the peer's (‖Δours − Δpeer‖ / ‖Δpeer‖, Δ = after −
-initial), against the peer's update in float64 (the exact answer to float32's precision), beside
-the peer's own float32 update against the same: an implementation as exact as DrQ-v2's own is
-as far from the float64 answer as DrQ-v2 is. Prints markdown tables; with --csv writes one row
+The peer runs twice: in float32, and with its networks, optimiser states, batch and augmentation
+in float64, the exact answer to float32's precision. Compared against that exact update, for ours
+and for the peer's float32 update alike: the losses, Q and target of every update, and every
+weight after the first and the last update as the relative error of the step (‖Δ − Δexact‖ /
+‖Δexact‖, Δ = after − initial). An implementation as exact as DrQ-v2's own is as far from the
+float64 answer as DrQ-v2's float32 update is. Prints markdown tables; with --csv writes one row
 per tensor.
 
     python drqv2_parity.py BUNDLE.npz [--threads 2] [--csv parity.csv]
@@ -38,15 +39,11 @@ MODULES = ("encoder", "actor", "critic", "critic_target")
 REAL_STANDARD_NORMAL = utils._standard_normal
 
 
-def peer_module(agent, prefix):
-    return getattr(agent, prefix)
-
-
 def peer_to_ours(agent):
     """Every peer weight under our name and in our layout (numpy, float64 for comparing)."""
     out = {}
     for prefix in MODULES:
-        sd = peer_module(agent, prefix).state_dict()
+        sd = getattr(agent, prefix).state_dict()
         heads = {}
         for name, t in sd.items():
             t = t.detach().double().numpy().copy()  # a float64 param would be a live view
@@ -68,7 +65,7 @@ def load_ours(agent, ours):
     """Sets every peer weight from our tensors `ours[our name]` (the inverse of peer_to_ours)."""
     with torch.no_grad():
         for prefix in MODULES:
-            for name, p in peer_module(agent, prefix).state_dict().items():
+            for name, p in getattr(agent, prefix).state_dict().items():
                 if name.startswith(("Q1.", "Q2.")):
                     k = int(name[1]) - 1
                     _, layer, field = name.split(".")
@@ -129,7 +126,7 @@ def run_peer(bundle, threads, exact=False):
     real = np.float64 if exact else np.float32
     if exact:
         for prefix in MODULES:
-            peer_module(agent, prefix).double()  # in place: the optimisers keep their params
+            getattr(agent, prefix).double()  # in place: the optimisers keep their params
         augment = agent.aug
         agent.aug = lambda x: augment(x.double())
     feed = Feed()

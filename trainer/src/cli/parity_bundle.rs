@@ -16,7 +16,7 @@ use tch::{Device, Tensor};
 
 use trainer::agent::{Agent, AgentSpec, Batch};
 use trainer::augment::{shift_into, Shift, SHIFTS};
-use trainer::config::{Config, CriticKind, UserLayers};
+use trainer::config::{Config, UserLayers};
 use trainer::device;
 use trainer::obs_shape::{ObsShape, FRAME_CHANNELS};
 use trainer::replay::{BatchObs, HostBatch};
@@ -119,7 +119,10 @@ fn scalar(v: f64) -> Tensor {
 
 /// Runs the updates and writes the bundle.
 pub fn run(args: ParityBundleArgs) -> Result<()> {
-    ensure!(args.updates > 0, "--updates must be positive");
+    ensure!(
+        args.updates > 0 && args.batch > 0,
+        "--updates and --batch must be positive"
+    );
     let layers = UserLayers {
         sets: vec![
             format!("task={}", args.task),
@@ -130,10 +133,6 @@ pub fn run(args: ParityBundleArgs) -> Result<()> {
         ..Default::default()
     };
     let config = Config::resolve(&layers)?;
-    ensure!(
-        config.critic == CriticKind::Scalar,
-        "the bundle is for DrQ-v2's scalar critic"
-    );
     device::set_threads(args.threads);
     let (replay, layout, action_dim) = collect(&config, args.episodes, args.seed)?;
     let mut spec = AgentSpec::from_config(&config, layout, action_dim);
