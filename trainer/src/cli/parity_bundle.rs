@@ -123,6 +123,16 @@ pub fn run(args: ParityBundleArgs) -> Result<()> {
         args.updates > 0 && args.batch > 0,
         "--updates and --batch must be positive"
     );
+    // Checked before minutes of work rather than when the bundle is written.
+    let dir = match args.out.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => std::path::Path::new("."),
+    };
+    ensure!(
+        dir.is_dir(),
+        "the directory of --out, {}, does not exist: create it or pick another path",
+        dir.display()
+    );
     let layers = UserLayers {
         sets: vec![
             format!("task={}", args.task),
