@@ -40,11 +40,11 @@ for dir in "$@"; do
     exit 1
   }
   repeat=$(setting "$config" action_repeat) every=$(setting "$config" update_every_steps)
-  seed=$(setting "$config" seed_frames) actors=$(setting "$config" actors)
+  seed=$(setting "$config" seed_frames)
   # By default the stretch starts at the first row at or past the seed phase: the episodes
   # that row ends were collected (mostly) without updates, so they belong to the seed phase.
   awk -F, -v from="${from:-$seed}" -v explicit="${from:+1}" -v to="${to:-1e18}" \
-      -v fpu="$((repeat * every))" -v run="$dir" -v actors="$actors" '
+      -v fpu="$((repeat * every))" -v run="$dir" '
     NR == 1 { for (i = 1; i <= NF; i++) col[$i] = i; next }
     {
       frame = $col["frame"]; wall = $col["wall_s"]; upd = $col["updates"]
@@ -54,6 +54,10 @@ for dir in "$@"; do
       if (frame > to || !started) next
       if (ms != "") { weighted += ms * (upd - u_prev_or(u0)); n += upd - u_prev_or(u0) }
       last_u = upd; f1 = frame; w1 = wall
+      # Actors are counted from the rows (each names the actor whose episode it ends), not
+      # from config.toml: that holds the settings of the last resume, and a run may be resumed
+      # with another --actors.
+      if (!($col["actor"] in seen)) { seen[$col["actor"]] = 1; actors++ }
     }
     function u_prev_or(u) { return last_u != "" ? last_u : u }
     END {
