@@ -9,14 +9,18 @@
 //! * [`stats`]: per-stage latency percentiles, as a table or JSON.
 //! * [`realtime`]: SCHED_FIFO priority, locked memory and CPU pinning for the loop's thread.
 //! * [`onnx_proto`]: building ONNX graphs (what the trainer exports with).
+//! * [`batch`]: a graph's symbolic batch dimension bound to the batch the runtime runs.
+//! * [`flags`]: validated durations and rates for flags and config values.
 //!
 //! No libtorch: the only inference dependency is tract-onnx (parsing, and the fallback
 //! engine for graphs the native engine does not cover).
 #![warn(missing_docs)]
 
+pub mod batch;
 pub mod contract;
 pub(crate) mod engine;
 mod error;
+pub mod flags;
 pub mod model_file;
 pub mod onnx_proto;
 mod policy;

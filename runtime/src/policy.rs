@@ -73,6 +73,12 @@ pub struct LoadOptions {
     /// How the native engine stores dense-layer weights. [`WeightPrecision::Bf16`] needs
     /// the native engine: a graph it cannot run is refused rather than run in f32 on tract.
     pub dense_weights: WeightPrecision,
+    /// Observations per call (default 1). Above 1 the graph's batch dimension must be
+    /// symbolic (or fixed at this number): [`Policy::act`] then takes that many observations
+    /// one after another and returns as many actions. The native engine runs its program
+    /// once per observation, checked at load (with `verify`) against tract's plan for the
+    /// whole batch; a graph whose rows depend on each other fails that check.
+    pub batch: usize,
 }
 
 impl Default for LoadOptions {
@@ -83,6 +89,7 @@ impl Default for LoadOptions {
             engine: EngineChoice::Auto,
             verify: true,
             dense_weights: WeightPrecision::F32,
+            batch: 1,
         }
     }
 }
@@ -108,10 +115,15 @@ pub struct PolicyInfo {
     pub output_name: String,
     /// Element type of the input.
     pub input_type: ElemType,
-    /// Input shape, batch dimension (1) included.
+    /// Input shape of one call, batch dimension included ([`LoadOptions::batch`], 1 by default).
     pub input_shape: Vec<usize>,
-    /// Action dimensions.
+    /// Action dimensions of one observation.
     pub action_dim: usize,
+    /// Observations per call ([`LoadOptions::batch`]).
+    pub batch: usize,
+    /// The name of the graph's symbolic batch dimension, bound to [`PolicyInfo::batch`]
+    /// (`Some("")` when unnamed); `None` when the graph's batch is fixed.
+    pub batch_symbol: Option<String>,
     /// Observation kind.
     pub obs_kind: ObsKind,
     /// Task, from the metadata or the caller.
@@ -132,9 +144,15 @@ pub struct PolicyInfo {
 }
 
 impl PolicyInfo {
-    /// Elements in one observation.
+    /// Elements in the observations of one call (one observation unless loaded with a
+    /// larger [`LoadOptions::batch`]).
     pub fn obs_len(&self) -> usize {
         self.input_shape.iter().product()
+    }
+
+    /// Values in the actions of one call: `batch × action_dim`.
+    pub fn action_len(&self) -> usize {
+        self.batch * self.action_dim
     }
 }
 
@@ -189,7 +207,9 @@ impl<'a, const N: usize> From<&'a [f32; N]> for Obs<'a> {
 }
 
 enum State {
-    Native(Buffers),
+    /// The native program's buffers; `actions` gathers each observation's action when a
+    /// call holds several (empty for a batch of one).
+    Native { bufs: Buffers, actions: Vec<f32> },
     Tract {
         state: Box<TypedSimpleState>,
         out: Vec<f32>,
@@ -263,7 +283,7 @@ impl Policy {
             self.team = None;
             return Ok(());
         }
-        if !matches!(self.state, State::Native(_)) {
+        if !matches!(self.state, State::Native { .. }) {
             return Err(refuse(
                 "this policy runs on tract, which computes an observation on one thread; \
                  the native engine shares one out"
@@ -290,7 +310,8 @@ impl Policy {
         self.team.as_ref().map_or(1, Team::threads)
     }
 
-    /// Computes the action for one observation.
+    /// Computes the action for one observation (or, loaded with a batch of N, the N actions
+    /// of N observations given one after another).
     ///
     /// The observation has [`PolicyInfo::obs_len`] elements (C order). Bytes are accepted by
     /// every model (converted to floats for a float model); floats only by float models.
@@ -331,29 +352,27 @@ impl Policy {
             }
         }
         let out: &[f32] = match &mut self.state {
-            State::Native(bufs) => {
+            State::Native { bufs, actions } => {
                 let program = self
                     .model
                     .native
                     .as_ref()
                     .expect("native state has a program");
-                let bytes: &[u8] = match (program.input, obs) {
-                    (InputSlot::U8, Obs::U8(b)) => b,
-                    (InputSlot::F32(buf), Obs::F32(f)) => {
-                        bufs.get_mut(buf)[..f.len()].copy_from_slice(f);
-                        &[]
+                let batch = info.batch;
+                if batch == 1 {
+                    run_native(program, bufs, obs, self.team.as_ref())
+                } else {
+                    // One observation at a time through the batch-one program.
+                    let (per_obs, per_action) = (expected / batch, info.action_dim);
+                    for row in 0..batch {
+                        let one = match obs {
+                            Obs::U8(b) => Obs::U8(&b[row * per_obs..(row + 1) * per_obs]),
+                            Obs::F32(f) => Obs::F32(&f[row * per_obs..(row + 1) * per_obs]),
+                        };
+                        let action = run_native(program, bufs, one, self.team.as_ref());
+                        actions[row * per_action..(row + 1) * per_action].copy_from_slice(action);
                     }
-                    (InputSlot::F32(buf), Obs::U8(b)) => {
-                        for (d, &s) in bufs.get_mut(buf).iter_mut().zip(b) {
-                            *d = f32::from(s);
-                        }
-                        &[]
-                    }
-                    (InputSlot::U8, Obs::F32(_)) => unreachable!("refused above"),
-                };
-                match &self.team {
-                    Some(team) => program.run_team(bufs, bytes, team),
-                    None => program.run(bufs, bytes),
+                    actions
                 }
             }
             State::Tract { state, out } => {
@@ -376,15 +395,43 @@ impl Policy {
         Ok(out)
     }
 
-    /// Runs the native program step by step, calling `each(step_index)` after each step
-    /// (for per-step profiles). `None` when the policy runs on tract.
+    /// Runs the native program step by step on one observation, calling `each(step_index)`
+    /// after each step (for per-step profiles). `None` when the policy runs on tract.
     pub fn run_observed(&mut self, bytes: &[u8], each: impl FnMut(usize)) -> Option<()> {
         let program = self.model.native.as_ref()?;
-        let State::Native(bufs) = &mut self.state else {
+        let State::Native { bufs, .. } = &mut self.state else {
             return None;
         };
         program.run_observed(bufs, bytes, each);
         Some(())
+    }
+}
+
+/// Runs the native program on one observation: writes a float input into its buffer (bytes
+/// go to the program directly), runs the steps, returns the action.
+fn run_native<'b>(
+    program: &Program,
+    bufs: &'b mut Buffers,
+    obs: Obs<'_>,
+    team: Option<&Team>,
+) -> &'b [f32] {
+    let bytes: &[u8] = match (program.input, obs) {
+        (InputSlot::U8, Obs::U8(b)) => b,
+        (InputSlot::F32(buf), Obs::F32(f)) => {
+            bufs.get_mut(buf)[..f.len()].copy_from_slice(f);
+            &[]
+        }
+        (InputSlot::F32(buf), Obs::U8(b)) => {
+            for (d, &s) in bufs.get_mut(buf).iter_mut().zip(b) {
+                *d = f32::from(s);
+            }
+            &[]
+        }
+        (InputSlot::U8, Obs::F32(_)) => unreachable!("refused by act"),
+    };
+    match team {
+        Some(team) => program.run_team(bufs, bytes, team),
+        None => program.run(bufs, bytes),
     }
 }
 
@@ -393,7 +440,7 @@ impl Policy {
 struct Signature {
     obs_kind: ObsKind,
     task: Option<String>,
-    /// The input shape with batch 1.
+    /// The input shape of one call (batch dimension [`LoadOptions::batch`]).
     input_shape: Vec<usize>,
     /// The action size the output declares, if it declares one.
     declared_action: Option<usize>,
@@ -422,7 +469,8 @@ fn prepare_error(path: &Path, reason: String) -> RuntimeError {
 }
 
 /// Reads what the policy is and checks it against what the caller asked for: the task and
-/// observation kind, a batch of 1, an output of shape [1, A].
+/// observation kind, the batch (symbolic, or fixed at the one asked for), an output of shape
+/// [batch, A].
 fn resolve_signature(file: &ModelFile, path: &Path, opts: &LoadOptions) -> Result<Signature> {
     let sig = |what: String| bad_signature(path, what);
     let (obs_kind, task, input_shape) = match &file.metadata {
@@ -456,14 +504,32 @@ fn resolve_signature(file: &ModelFile, path: &Path, opts: &LoadOptions) -> Resul
             )
         }
     };
-    if input_shape[0] != 1 {
-        return Err(sig(format!(
-            "input `{}` has a fixed batch of {}; a policy acts on one observation (batch 1 or symbolic)",
-            file.input_name, input_shape[0]
-        )));
+    let batch = opts.batch;
+    if batch == 0 {
+        return Err(sig(
+            "a batch of 0 observations per call: use 1 or more".into()
+        ));
     }
+    let declared_batch = file.input_dims.first().copied().flatten();
+    match declared_batch {
+        Some(b) if b != batch && batch == 1 => {
+            return Err(sig(format!(
+                "input `{}` has a fixed batch of {b}; a policy acts on one observation (batch 1 or symbolic), or load it with a batch of {b}",
+                file.input_name
+            )))
+        }
+        Some(b) if b != batch => {
+            return Err(sig(format!(
+                "input `{}` has a fixed batch of {b}, not {batch}: {batch} observations per call need a graph exported with a symbolic (dynamic) batch dimension",
+                file.input_name
+            )))
+        }
+        _ => {}
+    }
+    let mut input_shape = input_shape;
+    input_shape[0] = batch;
     let declared_action = match file.output_dims.as_slice() {
-        [b, a] if b.is_none_or(|b| b == 1) => *a,
+        [b, a] if b.is_none_or(|b| b == 1 || b == batch) => *a,
         dims => {
             return Err(sig(format!(
                 "output `{}` is {}; a policy outputs [1, A] (or [N, A])",
@@ -536,8 +602,17 @@ fn build_engines(
     let graph = file.proto.graph.as_ref().expect("checked by ModelFile");
     let dir = path.parent().and_then(|d| d.to_str());
     let isa = kernels::selected_isa().map_err(|reason| prepare_error(path, reason))?;
+    // The native program computes one observation; a call of several runs it on each.
+    let mut one_obs = input_shape.to_vec();
+    one_obs[0] = 1;
     let native = match opts.engine {
         EngineChoice::Tract => Err("tract engine requested".to_string()),
+        _ if input_shape[0] > 1 && file.input_dims.first().copied().flatten().is_some() => Err(
+            format!(
+                "the native engine computes one observation at a time, and this graph's batch is fixed at {}",
+                input_shape[0]
+            ),
+        ),
         // Measured on the DrQ-v2 actor (runtime/README, "Kernel paths"): the portable
         // kernels are several times slower than tract, so `auto` does not pick them.
         EngineChoice::Auto if isa == Isa::Portable => Err(if Isa::best() == Isa::Portable {
@@ -554,7 +629,7 @@ fn build_engines(
             dir,
             &file.input_name,
             file.input_type == ElemType::U8,
-            input_shape,
+            &one_obs,
             &file.output_name,
         )
         .map_err(|compile::Unsupported(m)| m),
@@ -595,6 +670,7 @@ fn check_action_dim(
     engines: &Engines,
 ) -> Result<usize> {
     let sig = |what: String| bad_signature(path, what);
+    let batch = signature.input_shape[0];
     let action_dim = match &engines.native {
         Ok(prog) => prog.output.1,
         Err(_) => {
@@ -604,10 +680,18 @@ fn check_action_dim(
                 .model()
                 .output_fact(0)
                 .map_err(|e| sig(format!("{e:#}")))?;
-            fact.shape
+            let total: usize = fact
+                .shape
                 .as_concrete()
                 .map(|s| s.iter().product())
-                .ok_or_else(|| sig("output shape is not fixed".into()))?
+                .ok_or_else(|| sig("output shape is not fixed".into()))?;
+            if !total.is_multiple_of(batch) {
+                return Err(sig(format!(
+                    "output `{}` has {total} values for a batch of {batch}",
+                    file.output_name
+                )));
+            }
+            total / batch
         }
     };
     if let Some(a) = signature.declared_action {
@@ -633,8 +717,11 @@ impl PolicyModel {
     /// Loads, checks and prepares the policy in `path`: its signature, its engines, its
     /// outputs, then (native engine, `verify`) one observation through both engines.
     pub fn load(path: &Path, opts: &LoadOptions) -> Result<Arc<PolicyModel>> {
-        let file = ModelFile::read(path)?;
+        let mut file = ModelFile::read(path)?;
         let signature = resolve_signature(&file, path, opts)?;
+        let graph = file.proto.graph.as_mut().expect("checked by ModelFile");
+        let batch_symbol = crate::batch::bind_batch(graph, &file.input_name, opts.batch)
+            .map_err(|what| bad_signature(path, what))?;
         let engines = build_engines(&file, path, opts, &signature.input_shape)?;
         let action_dim = check_action_dim(&file, path, &signature, &engines)?;
 
@@ -669,6 +756,8 @@ impl PolicyModel {
                 input_name: file.input_name.clone(),
                 output_name: file.output_name.clone(),
                 input_type: file.input_type,
+                batch: signature.input_shape[0],
+                batch_symbol,
                 input_shape: signature.input_shape,
                 action_dim,
                 obs_kind: signature.obs_kind,
@@ -718,14 +807,18 @@ impl PolicyModel {
 
     /// A new policy (its own working memory) sharing this model.
     pub fn policy(self: &Arc<Self>) -> Result<Policy> {
+        let batched = self.info.batch > 1;
         let state = match (&self.native, &self.tract) {
-            (Some(prog), _) => State::Native(prog.buffers()),
+            (Some(prog), _) => State::Native {
+                bufs: prog.buffers(),
+                actions: vec![0.0; if batched { self.info.action_len() } else { 0 }],
+            },
             (None, Some(t)) => State::Tract {
                 state: Box::new(
                     t.state()
                         .map_err(|e| RuntimeError::Inference(format!("{e:#}")))?,
                 ),
-                out: Vec::with_capacity(self.info.action_dim),
+                out: Vec::with_capacity(self.info.action_len()),
             },
             (None, None) => unreachable!("a model has at least one engine"),
         };

@@ -8,7 +8,7 @@ pub mod run;
 
 use anyhow::Context;
 use clap::{Args as ClapArgs, ValueEnum};
-use runtime::{EngineChoice, LoadOptions, ObsKind, Policy, WeightPrecision};
+use runtime::{EngineChoice, LoadOptions, ObsKind, Policy, PolicyInfo, WeightPrecision};
 use std::path::PathBuf;
 
 /// How to load the model (shared by every subcommand).
@@ -84,6 +84,7 @@ impl ModelArgs {
                 DenseWeightsArg::F32 => WeightPrecision::F32,
                 DenseWeightsArg::Bf16 => WeightPrecision::Bf16,
             },
+            batch: 1,
         };
         let policy = Policy::load_with(&self.model, &opts)
             .with_context(|| format!("loading {}", self.model.display()))?;
@@ -97,6 +98,54 @@ impl ModelArgs {
         if let Some(why) = &policy.info().tract_unoptimised {
             eprintln!("note: {why}");
         }
+        if let Some(note) = self.foreign_note(policy.info()) {
+            eprintln!("{note}");
+        }
         Ok(policy)
+    }
+
+    /// For a file without d3rq metadata: what the runtime assumed in its place, and the flag
+    /// that sets each. `None` for a d3rq file (its metadata says all of it).
+    pub fn foreign_note(&self, info: &PolicyInfo) -> Option<String> {
+        if info.metadata.is_some() {
+            return None;
+        }
+        let shape = &info.input_shape;
+        let task = match &info.task {
+            Some(t) => format!("task `{t}` (from --task)"),
+            None => "no task (--task names it; `runtime run` needs one)".to_string(),
+        };
+        let kind_from = if self.obs_kind.is_some() {
+            "from --obs-kind".to_string()
+        } else {
+            format!("from the rank-{} input; --obs-kind sets it", shape.len())
+        };
+        let observations = match info.obs_kind {
+            ObsKind::Pixels if shape.len() == 4 && shape[1].is_multiple_of(3) => format!(
+                "pixel observations ({kind_from}): {} stacked {}×{} RGB frames (the input's {} channels / 3)",
+                shape[1] / 3,
+                shape[2],
+                shape[3],
+                shape[1]
+            ),
+            ObsKind::Pixels => format!("pixel observations ({kind_from})"),
+            ObsKind::State => format!(
+                "state observations ({kind_from}) of {} values",
+                shape.get(1).copied().unwrap_or(0)
+            ),
+        };
+        let batch = match info.batch_symbol.as_deref() {
+            Some("") => "its unnamed batch dimension bound to 1".to_string(),
+            Some(sym) => format!("its symbolic batch `{sym}` bound to 1"),
+            None => "its fixed batch of 1".to_string(),
+        };
+        Some(format!(
+            "note: {} has no d3rq metadata; assumed: {task}; {observations}; {batch}; {} actions \
+             sent to the task as the graph outputs them, with no rescaling (d3rq policies \
+             output the task's action bounds, [-1, 1] on DMC; MuJoCo clamps each to its \
+             actuator's range). `trainer export` writes the metadata that makes this exact.",
+            self.model.display(),
+            info.action_dim
+        ))
     }
 }

@@ -70,6 +70,10 @@ pub struct Args {
     /// takes the loop thread's --rt priority, not its --cpu). 1 = the loop's thread alone.
     #[arg(long, default_value_t = 1)]
     intra_threads: usize,
+    /// Control steps per action. A d3rq file says how many it was trained with (this must
+    /// match it); for a file without d3rq metadata the default is DrQ-v2's 2.
+    #[arg(long)]
+    action_repeat: Option<usize>,
     /// Write one CSV row per tick (episode, tick, work, inference, wake-up lateness, overrun,
     /// skipped deadlines; times in µs) for plotting a soak run.
     #[arg(long)]
@@ -164,7 +168,22 @@ pub fn run(args: Args) -> Result<()> {
         .clone()
         .unwrap_or_else(dmc::env::default_xml_dir);
     let meta = info.metadata.as_ref();
-    let action_repeat = meta.map_or(2, |m| m.action_repeat as usize);
+    let action_repeat = match (meta, args.action_repeat) {
+        (_, Some(0)) => bail!("--action-repeat must be at least 1"),
+        (Some(m), Some(r)) if r != m.action_repeat as usize => bail!(
+            "--action-repeat {r}: {} was trained with an action repeat of {}; drop the flag",
+            args.model.model.display(),
+            m.action_repeat
+        ),
+        (Some(m), _) => m.action_repeat as usize,
+        (None, Some(r)) => r,
+        (None, None) => {
+            eprintln!(
+                "note: action repeat 2 (DrQ-v2's; --action-repeat sets it for a file without d3rq metadata)"
+            );
+            2
+        }
+    };
     let look = dmc::Look::parse(&args.look).with_context(|| {
         format!(
             "unknown --look {}: use dm_control, no_shadows or fast",

@@ -7,7 +7,7 @@ use super::super::kernels::elementwise::Grid;
 use super::super::program::Step;
 use super::values::{numel, Const, Layout, Val};
 use super::{unsupported, R};
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use tract_onnx::pb;
 
 /// Compilation state.
@@ -19,6 +19,8 @@ pub(super) struct Compiler {
     pub(super) steps: Vec<Step>,
     /// Value written by the last step, when that step may absorb a following operation.
     pub(super) fusable: Option<String>,
+    /// The values whose contents the output depends on ([`super::fold::needed_by_value`]).
+    pub(super) needed: HashSet<String>,
 }
 
 impl Compiler {
@@ -39,7 +41,10 @@ impl Compiler {
     pub(super) fn dims(&self, name: &str) -> R<Vec<usize>> {
         Ok(match self.val(name)? {
             Val::Const(k) => k.dims.clone(),
-            Val::InputU8 { dims } | Val::Lut { dims, .. } | Val::Buf { dims, .. } => dims.clone(),
+            Val::InputU8 { dims }
+            | Val::Lut { dims, .. }
+            | Val::Buf { dims, .. }
+            | Val::ShapeOnly { dims } => dims.clone(),
         })
     }
 
@@ -64,6 +69,9 @@ impl Compiler {
             Val::Const(_) => return unsupported("a constant where a computed tensor is needed"),
             Val::InputU8 { .. } => {
                 return unsupported("the uint8 input is used by something other than Cast")
+            }
+            Val::ShapeOnly { .. } => {
+                return unsupported("a value computed only for its shape is read")
             }
             Val::Lut { dims, lut } => {
                 let buf = self.planner.take(numel(&dims));
@@ -140,7 +148,7 @@ impl Compiler {
                     *d = new;
                 }
             }
-            Val::Lut { dims: d, .. } | Val::InputU8 { dims: d } => {
+            Val::Lut { dims: d, .. } | Val::InputU8 { dims: d } | Val::ShapeOnly { dims: d } => {
                 if let Some(new) = dims {
                     *d = new;
                 }

@@ -3,7 +3,9 @@
 //! Each operator family compiles in its own file, and [`OPERATORS`] is the one table that
 //! says which ONNX operator goes where: an operator not in it, or a use of one that its file
 //! does not handle (broadcasting between two computed tensors, a computed weight, …), is
-//! reported as [`Unsupported`] and the policy runs on tract instead.
+//! reported as [`Unsupported`] and the policy runs on tract instead. Before the table, shape
+//! arithmetic (`Shape`, `Gather`, `Concat`, `ConstantOfShape`, … on constants and known
+//! shapes, as PyTorch's exporters write it) is evaluated into constants ([`fold`]).
 //!
 //! Layout decisions made here, which are where most of the speed comes from:
 //! * a uint8 input feeding `Cast` and element-wise operations with constants (the `/255 −
@@ -22,6 +24,7 @@ mod constants;
 mod conv;
 mod dense;
 mod elementwise;
+mod fold;
 mod layer_norm_pattern;
 mod norm;
 mod pool;
@@ -49,6 +52,7 @@ fn unsupported<T>(msg: impl Into<String>) -> R<T> {
 }
 
 /// Compiles one node: the compiler, the node, and the name of its (single used) output.
+/// Shape arithmetic never reaches this table: [`fold`] evaluates it first.
 type OpCompiler = fn(&mut Compiler, &pb::NodeProto, &str) -> R<()>;
 
 /// Every ONNX operator the native engine compiles, and the function that does it.
@@ -58,6 +62,7 @@ const OPERATORS: &[(&str, OpCompiler)] = &[
     ("Cast", shape::cast),
     ("Flatten", shape::flatten),
     ("Reshape", shape::reshape),
+    ("Expand", shape::expand),
     ("Squeeze", shape::squeeze_or_unsqueeze),
     ("Unsqueeze", shape::squeeze_or_unsqueeze),
     ("Relu", |c, n, o| c.unary(n, o, Unary::Relu)),
@@ -131,6 +136,7 @@ pub fn compile(
         |name| c.constant_value(name, &graph.node),
         &[output_name],
     );
+    c.needed = fold::needed_by_value(&nodes, output_name);
     for n in &nodes {
         for i in n.input.iter().filter(|i| !i.is_empty()) {
             *c.uses.entry(i.clone()).or_default() += 1;
@@ -195,6 +201,18 @@ impl Compiler {
             }
             _ => return unsupported("more than one used output"),
         };
+        if let Some(k) = self.fold(n)? {
+            self.set(&out, Val::Const(k));
+            self.done_with(n);
+            return Ok(());
+        }
+        if !n.output.iter().any(|o| self.needed.contains(o)) {
+            if let Some(dims) = self.shape_only_dims(n)? {
+                self.set_shape_only(&out, dims);
+                self.done_with(n);
+                return Ok(());
+            }
+        }
         let Some((_, compile_op)) = OPERATORS.iter().find(|(name, _)| *name == n.op_type) else {
             return unsupported(format!("operator {} has no native kernel", n.op_type));
         };

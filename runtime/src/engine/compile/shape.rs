@@ -1,5 +1,6 @@
 //! Operators that change what a value is called or how it is shaped, not its values:
-//! Identity, Cast, Flatten, Reshape, Squeeze, Unsqueeze.
+//! Identity, Cast, Flatten, Reshape, Squeeze, Unsqueeze, and Expand to the shape a value
+//! already has.
 
 use super::attrs::{attr_i, attr_ints, input, optional_input};
 use super::values::{numel, Layout, Val};
@@ -50,6 +51,31 @@ pub(super) fn reshape(c: &mut Compiler, n: &pb::NodeProto, out: &str) -> R<()> {
     let allow_zero = attr_i(n, "allowzero").unwrap_or(0) != 0;
     let new = resolve_reshape(&dims, &shape, allow_zero)?;
     c.reshape_to(n, out, new)
+}
+
+/// `Expand` of a computed tensor to a shape it already has (what a broadcast of equal shapes
+/// exports as): a rename. Expanding a computed tensor to a larger shape is not compiled.
+pub(super) fn expand(c: &mut Compiler, n: &pb::NodeProto, out: &str) -> R<()> {
+    let src = input(n, 0)?;
+    let dims = c.dims(src)?;
+    let Some(shape) = c.konst(input(n, 1)?)?.and_then(|k| k.i64s) else {
+        return unsupported("Expand to a computed shape");
+    };
+    // Expand broadcasts both ways: a 1 in the shape keeps the input's dimension, and a
+    // shape of higher rank than the input would add dimensions.
+    let offset = dims.len().checked_sub(shape.len());
+    let same = offset.is_some_and(|off| {
+        shape
+            .iter()
+            .zip(&dims[off..])
+            .all(|(&s, &d)| s == 1 || s == d as i64)
+    });
+    if !same {
+        return unsupported(format!(
+            "Expand of a computed {dims:?} to {shape:?} (only to the shape it has)"
+        ));
+    }
+    c.alias(src, out, None)
 }
 
 /// Squeeze and Unsqueeze, with their axes as an attribute (opset < 13) or a constant input.

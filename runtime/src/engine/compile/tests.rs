@@ -731,6 +731,169 @@ fn layer_norm_as_one_operator_or_written_out() {
     declines("a mean read twice", leaky, "ReduceMean");
 }
 
+/// The number of steps `c` compiles to.
+fn steps(c: &Case) -> usize {
+    let proto = c.proto();
+    compile(
+        proto.graph.as_ref().unwrap(),
+        None,
+        "x",
+        false,
+        &c.input,
+        "y",
+    )
+    .unwrap_or_else(|Unsupported(why)| panic!("declined: {why}"))
+    .steps
+    .len()
+}
+
+#[test]
+fn pytorch_shape_subgraphs_fold_to_no_step() {
+    // `h.view(h.shape[0], -1)` as the TorchScript exporter writes it, then the broadcast of
+    // DrQ-v2's TruncatedNormal on the output: Shape → ConstantOfShape(0) → Add → Shape → Expand.
+    let value = |v: f32| pb::AttributeProto {
+        name: "value".into(),
+        r#type: pb::attribute_proto::AttributeType::Tensor as i32,
+        t: Some(f32_tensor("", &[1], vec![v])),
+        ..Default::default()
+    };
+    let folded = case(
+        &[1, 2, 6, 6],
+        vec![
+            node("Conv", &["x", "w"], &["c"], vec![]),
+            node("Relu", &["c"], &["r"], vec![]),
+            node("Shape", &["r"], &["s"], vec![]),
+            node("Gather", &["s", "zero"], &["n"], vec![attr_int("axis", 0)]),
+            node("Unsqueeze", &["n", "axes"], &["n1"], vec![]),
+            node(
+                "Concat",
+                &["n1", "minus1"],
+                &["shape"],
+                vec![attr_int("axis", 0)],
+            ),
+            node("Reshape", &["r", "shape"], &["flat"], vec![]),
+            node("Gemm", &["flat", "d"], &["g"], vec![attr_int("transB", 1)]),
+            node("Tanh", &["g"], &["mu"], vec![]),
+            node("Shape", &["mu"], &["ms"], vec![]),
+            node("ConstantOfShape", &["ms"], &["zeros"], vec![value(0.0)]),
+            node("Add", &["zeros", "mu"], &["sum"], vec![]),
+            node("Add", &["sum", "std"], &["sum2"], vec![]),
+            node("Shape", &["sum2"], &["bs"], vec![]),
+            node("Expand", &["mu", "bs"], &["y"], vec![]),
+        ],
+        vec![
+            weight("w", &[3, 2, 3, 3], 1),
+            weight("d", &[4, 48], 2),
+            i64_tensor("zero", &[], vec![0]),
+            i64_tensor("axes", &[1], vec![0]),
+            i64_tensor("minus1", &[1], vec![-1]),
+            weight("std", &[1, 4], 3),
+        ],
+    );
+    let plain = case(
+        &[1, 2, 6, 6],
+        vec![
+            node("Conv", &["x", "w"], &["c"], vec![]),
+            node("Relu", &["c"], &["r"], vec![]),
+            node("Flatten", &["r"], &["flat"], vec![]),
+            node("Gemm", &["flat", "d"], &["g"], vec![attr_int("transB", 1)]),
+            node("Tanh", &["g"], &["y"], vec![]),
+        ],
+        vec![weight("w", &[3, 2, 3, 3], 1), weight("d", &[4, 48], 2)],
+    );
+    assert_eq!(
+        steps(&folded),
+        steps(&plain),
+        "the shape arithmetic left steps"
+    );
+    assert_eq!(folded.native().unwrap(), plain.native().unwrap());
+    agrees("folded shape subgraphs", folded);
+}
+
+#[test]
+fn slices_ranges_and_casts_of_shapes_fold() {
+    // Reshape to Concat(Slice(Shape(x), 0, 1), Cast(Range(3, 4, 1) * 4 → float → int64)):
+    // [1, 12] → [1, 12].
+    let c = case(
+        &[1, 3, 4],
+        vec![
+            node("Shape", &["x"], &["s"], vec![]),
+            node("Slice", &["s", "zero", "one"], &["batch"], vec![]),
+            node("Range", &["three", "four", "step"], &["r"], vec![]),
+            node("Mul", &["r", "four"], &["r4"], vec![]),
+            node(
+                "Cast",
+                &["r4"],
+                &["rf"],
+                vec![attr_int("to", DataType::Float as i64)],
+            ),
+            node(
+                "Cast",
+                &["rf"],
+                &["ri"],
+                vec![attr_int("to", DataType::Int64 as i64)],
+            ),
+            node(
+                "Concat",
+                &["batch", "ri"],
+                &["shape"],
+                vec![attr_int("axis", 0)],
+            ),
+            node("Reshape", &["x", "shape"], &["flat"], vec![]),
+            node("Relu", &["flat"], &["y"], vec![]),
+        ],
+        vec![
+            i64_tensor("zero", &[1], vec![0]),
+            i64_tensor("one", &[1], vec![1]),
+            i64_tensor("three", &[], vec![3]),
+            i64_tensor("four", &[], vec![4]),
+            i64_tensor("step", &[], vec![1]),
+        ],
+    );
+    assert_eq!(steps(&c), 1, "only the Relu computes");
+    agrees("Slice, Range, Cast of shapes", c);
+}
+
+#[test]
+fn expand_of_a_computed_tensor_to_its_own_shape_only() {
+    let same = case(
+        &[1, 4],
+        vec![
+            node("Relu", &["x"], &["r"], vec![]),
+            node("Expand", &["r", "shape"], &["y"], vec![]),
+        ],
+        vec![i64_tensor("shape", &[2], vec![1, 1])],
+    );
+    agrees("Expand to the shape it has (1s keep dims)", same);
+    let larger = case(
+        &[1, 4],
+        vec![
+            node("Relu", &["x"], &["r"], vec![]),
+            node("Expand", &["r", "shape"], &["y"], vec![]),
+        ],
+        vec![i64_tensor("shape", &[2], vec![3, 4])],
+    );
+    declines(
+        "Expand to a larger shape",
+        larger,
+        "only to the shape it has",
+    );
+}
+
+#[test]
+fn a_huge_folded_constant_is_declined_not_allocated() {
+    let c = case(
+        &[1, 4],
+        vec![
+            node("ConstantOfShape", &["big"], &["z"], vec![]),
+            node("Shape", &["z"], &["s"], vec![]),
+            node("Relu", &["x"], &["y"], vec![]),
+        ],
+        vec![i64_tensor("big", &[2], vec![1 << 31, 1 << 31])],
+    );
+    declines("ConstantOfShape of 2^62 elements", c, "exceeds");
+}
+
 #[test]
 fn every_registered_operator_has_a_case_here() {
     let this_file = include_str!("tests.rs");

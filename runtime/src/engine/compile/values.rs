@@ -1,5 +1,6 @@
 //! What the compiler knows about each ONNX value: a constant, the raw uint8 input, a
-//! function of it not yet materialised (a lookup table), or a buffer in some layout.
+//! function of it not yet materialised (a lookup table), a buffer in some layout, or only a
+//! shape.
 
 use super::super::buffers::BufId;
 use std::sync::Arc;
@@ -43,6 +44,11 @@ pub(super) enum Val {
         buf: BufId,
         dims: Vec<usize>,
         layout: Layout,
+    },
+    /// A value the output needs only the shape of (it feeds nothing but `Shape`/`Size`):
+    /// its dims are known, nothing computes it.
+    ShapeOnly {
+        dims: Vec<usize>,
     },
 }
 
