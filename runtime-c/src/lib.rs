@@ -198,8 +198,11 @@ unsafe fn act_common(
 ) -> Result<i32, String> {
     // SAFETY: NULL or live and not used by another thread, per the callers' contract.
     let p = unsafe { policy.as_mut() }.ok_or("policy is NULL")?;
+    if action.is_null() {
+        return Err("action is NULL: pass a buffer of d3rq_policy_action_dim floats".into());
+    }
     let a = p.policy.act(obs).map_err(|e| e.to_string())?;
-    if action.is_null() || action_len < a.len() {
+    if action_len < a.len() {
         return Err(format!(
             "action buffer holds {action_len} floats, the policy outputs {}",
             a.len()

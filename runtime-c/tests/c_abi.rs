@@ -87,6 +87,8 @@ fn c_program_reproduces_onnxruntime() {
     let tmp = std::env::temp_dir().join(format!("d3rq-c-abi-{}", std::process::id()));
     std::fs::create_dir_all(&tmp).unwrap();
     let exe = compile_c(&tmp);
+    let huge = tmp.join("huge.onnx");
+    std::fs::write(&huge, huge_input_model()).unwrap();
     let dir = common::reference_dir();
     let manifest: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
@@ -94,6 +96,7 @@ fn c_program_reproduces_onnxruntime() {
         let f = |k: &str| dir.join(m[k].as_str().unwrap());
         let count = m["observations_shape"][0].as_u64().unwrap().to_string();
         let run = Command::new(&exe)
+            .env("D3RQ_TEST_HUGE_MODEL", &huge)
             .arg(f("model"))
             .arg(f("observations"))
             .arg(&count)
@@ -132,6 +135,22 @@ fn c_program_reproduces_onnxruntime() {
         "a wrong expectation must fail the comparison"
     );
     let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// A state policy declaring `f32[1, 4000000000000]` (which aborted `d3rq_policy_load` with
+/// a failed 16 TB allocation before the runtime bounded declared shapes).
+fn huge_input_model() -> Vec<u8> {
+    use prost::Message;
+    use runtime::onnx_proto::{model, node, value_info};
+    use tract_onnx::pb::tensor_proto::DataType;
+    let m = model(
+        17,
+        vec![node("Relu", &["obs"], &["action"], vec![])],
+        vec![],
+        value_info("obs", DataType::Float, &[1, 4_000_000_000_000]),
+        value_info("action", DataType::Float, &[1, 1]),
+    );
+    m.encode_to_vec()
 }
 
 /// The shipped pixel policy's path, for the C functions.

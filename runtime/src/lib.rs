@@ -11,6 +11,7 @@
 //! * [`onnx_proto`]: building ONNX graphs (what the trainer exports with).
 //! * [`batch`]: a graph's symbolic batch dimension bound to the batch the runtime runs.
 //! * [`flags`]: validated durations and rates for flags and config values.
+//! * [`limits`]: the largest tensors a model file may make the runtime allocate.
 //!
 //! No libtorch: the only inference dependency is tract-onnx (parsing, and the fallback
 //! engine for graphs the native engine does not cover).
@@ -21,6 +22,7 @@ pub mod contract;
 pub(crate) mod engine;
 mod error;
 pub mod flags;
+pub mod limits;
 pub mod model_file;
 pub mod onnx_proto;
 mod policy;

@@ -528,6 +528,14 @@ fn resolve_signature(file: &ModelFile, path: &Path, opts: &LoadOptions) -> Resul
     }
     let mut input_shape = input_shape;
     input_shape[0] = batch;
+    let limit = crate::limits::MAX_OBSERVATION_ELEMENTS;
+    if crate::limits::checked_numel(&input_shape).is_none_or(|n| n > limit) {
+        return Err(sig(format!(
+            "input `{}` is {} for {batch} observation(s) per call: more than the runtime's limit of {limit} elements (64 MiB as f32); export the model with the observation shape it runs on",
+            file.input_name,
+            format_dims(&input_shape.iter().map(|&d| Some(d)).collect::<Vec<_>>())
+        )));
+    }
     let declared_action = match file.output_dims.as_slice() {
         [b, a] if b.is_none_or(|b| b == 1 || b == batch) => *a,
         dims => {

@@ -265,3 +265,97 @@ fn a_foreign_state_model_needs_no_metadata() {
     assert_eq!(policy.info().engine, runtime::EngineKind::Native);
     assert!(policy.info().task.is_none());
 }
+
+#[test]
+fn a_huge_declared_input_is_refused_before_allocating() {
+    // Found by hand: `f32[1, 4000000000000]` aborted the process (`memory allocation of
+    // 16000000000000 bytes failed`), as did uint8 pixels of 9×200000×200000.
+    let dir = scratch("huge-input");
+    let f32 = tract_onnx::pb::tensor_proto::DataType::Float;
+    let u8 = tract_onnx::pb::tensor_proto::DataType::Uint8;
+    let cases = [
+        (
+            "state.onnx",
+            model(
+                vec![node("Relu", &["obs"], &["action"], vec![])],
+                vec![],
+                value_info("obs", f32, &[Some(1), Some(4_000_000_000_000)]),
+                value_info("action", f32, &[Some(1), Some(4_000_000_000_000)]),
+                None,
+            ),
+        ),
+        (
+            "pixels.onnx",
+            model(
+                vec![
+                    node("Cast", &["obs"], &["f"], vec![attr_int("to", f32 as i64)]),
+                    node("Relu", &["f"], &["action"], vec![]),
+                ],
+                vec![],
+                value_info("obs", u8, &[Some(1), Some(9), Some(200_000), Some(200_000)]),
+                value_info("action", f32, &[Some(1), Some(6)]),
+                None,
+            ),
+        ),
+        (
+            "overflow.onnx",
+            model(
+                vec![node("Relu", &["obs"], &["action"], vec![])],
+                vec![],
+                value_info(
+                    "obs",
+                    f32,
+                    &[Some(1), Some(1 << 40), Some(1 << 40), Some(1 << 40)],
+                ),
+                value_info("action", f32, &[Some(1), Some(6)]),
+                None,
+            ),
+        ),
+    ];
+    for (name, m) in cases {
+        let path = write(&dir, name, &m);
+        for engine in [EngineChoice::Auto, EngineChoice::Tract] {
+            let opts = LoadOptions {
+                engine,
+                ..LoadOptions::default()
+            };
+            let err = Policy::load_with(&path, &opts).unwrap_err().to_string();
+            assert!(
+                err.contains("limit") && err.contains("obs"),
+                "{name}: {err}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_graph_whose_intermediate_tensor_is_huge_is_refused_on_both_engines() {
+    // A 1×4 state expanded by a constant of 2^27 elements: small to declare, 512 MiB to run.
+    let dir = scratch("huge-intermediate");
+    let f32 = tract_onnx::pb::tensor_proto::DataType::Float;
+    let shape = tract_onnx::pb::TensorProto {
+        name: "shape".into(),
+        dims: vec![2],
+        data_type: tract_onnx::pb::tensor_proto::DataType::Int64 as i32,
+        int64_data: vec![1 << 25, 4],
+        ..Default::default()
+    };
+    let m = model(
+        vec![
+            node("Expand", &["obs", "shape"], &["big"], vec![]),
+            node(
+                "ReduceSum",
+                &["big"],
+                &["action"],
+                vec![attr_int("keepdims", 1)],
+            ),
+        ],
+        vec![shape],
+        value_info("obs", f32, &[Some(1), Some(4)]),
+        value_info("action", f32, &[Some(1), Some(1)]),
+        None,
+    );
+    let path = write(&dir, "expand.onnx", &m);
+    let err = Policy::load(&path).unwrap_err().to_string();
+    assert!(err.contains("limit"), "{err}");
+}

@@ -67,6 +67,19 @@ int main(int argc, char **argv) {
         return 2;
     }
 
+    if (d3rq_policy_act_f32(policy, floats, obs_len, NULL, act_dim) != D3RQ_ERROR ||
+        strstr(d3rq_last_error(), "action is NULL") == NULL) {
+        fprintf(stderr, "a NULL action buffer was not named: %s\n", d3rq_last_error());
+        return 2;
+    }
+
+    /* A model declaring a huge input is refused with an error, not an abort of this process. */
+    const char *huge = getenv("D3RQ_TEST_HUGE_MODEL");
+    if (huge && (d3rq_policy_load(huge, NULL) != NULL || strstr(d3rq_last_error(), "limit") == NULL)) {
+        fprintf(stderr, "a huge declared input was not refused: %s\n", d3rq_last_error());
+        return 2;
+    }
+
     double worst = 0.0;
     for (size_t i = 0; i < count; i++) {
         const unsigned char *o = obs + i * obs_len;

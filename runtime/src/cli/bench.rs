@@ -8,10 +8,11 @@
 
 use super::ModelArgs;
 use anyhow::bail;
+use runtime::flags::Seconds;
 use runtime::stats::{render_table, Row, Summary};
 use runtime::{ElemType, Policy};
 use serde::Serialize;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 /// Arguments of `runtime bench`.
 #[derive(clap::Args, Debug)]
@@ -31,9 +32,13 @@ pub struct Args {
     /// Untimed runs before.
     #[arg(long, default_value_t = 300)]
     warmup: usize,
-    /// Duration of the throughput measurement, seconds.
-    #[arg(long, default_value_t = 2.0)]
-    seconds: f64,
+    /// Duration of the throughput measurement, seconds (above 0, at most a week).
+    #[arg(long, default_value = "2", value_parser = Seconds::parse_positive)]
+    seconds: Seconds,
+    /// Observations per call, for a graph with a symbolic batch dimension (latency is per
+    /// call; throughput counts observations).
+    #[arg(long, default_value_t = 1)]
+    batch: usize,
     /// Print one JSON object instead of a table.
     #[arg(long)]
     json: bool,
@@ -56,10 +61,17 @@ struct Report {
     mean_ms: f64,
     /// Threads per observation of the latency rows.
     intra_threads: usize,
+    /// Observations per call.
+    batch: usize,
     threads: usize,
     throughput_obs_per_s: f64,
     throughput_1_thread_obs_per_s: f64,
 }
+
+/// The most timed (or warm-up) runs of one benchmark.
+const MAX_RUNS: usize = 10_000_000;
+/// The most throughput threads.
+const MAX_THREADS: usize = 1024;
 
 /// A few deterministic pseudo-random observations of the policy's input type.
 pub enum ObsSet {
@@ -107,7 +119,13 @@ impl ObsSet {
     }
 }
 
-fn throughput(policy: &Policy, obs: &ObsSet, threads: usize, seconds: f64) -> anyhow::Result<f64> {
+/// Calls per second on `threads` threads, each with its own policy, for `seconds`.
+fn calls_per_second(
+    policy: &Policy,
+    obs: &ObsSet,
+    threads: usize,
+    seconds: Seconds,
+) -> anyhow::Result<f64> {
     let model = policy.model().clone();
     let total: usize = std::thread::scope(|s| -> anyhow::Result<usize> {
         let handles: Vec<_> = (0..threads)
@@ -118,7 +136,7 @@ fn throughput(policy: &Policy, obs: &ObsSet, threads: usize, seconds: f64) -> an
                     for i in 0..20 {
                         obs.act(&mut p, i + t)?;
                     }
-                    let end = Instant::now() + Duration::from_secs_f64(seconds);
+                    let end = Instant::now() + seconds.duration();
                     let mut n = 0;
                     while Instant::now() < end {
                         obs.act(&mut p, n + t)?;
@@ -136,7 +154,7 @@ fn throughput(policy: &Policy, obs: &ObsSet, threads: usize, seconds: f64) -> an
         }
         Ok(sum)
     })?;
-    Ok(total as f64 / seconds)
+    Ok(total as f64 / seconds.get())
 }
 
 /// Runs the subcommand.
@@ -147,10 +165,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.runs
         );
     }
-    if args.threads == 0 {
-        bail!("--threads must be at least 1");
+    if args.runs > MAX_RUNS {
+        bail!(
+            "--runs {}: at most {MAX_RUNS} (each run's time is kept)",
+            args.runs
+        );
     }
-    let policy = args.model.load()?;
+    if args.warmup > MAX_RUNS {
+        bail!("--warmup {}: at most {MAX_RUNS}", args.warmup);
+    }
+    if !(1..=MAX_THREADS).contains(&args.threads) {
+        bail!("--threads {}: use 1 to {MAX_THREADS}", args.threads);
+    }
+    if args.batch == 0 {
+        bail!("--batch must be at least 1");
+    }
+    let policy = args.model.load_batched(args.batch)?;
     let obs = ObsSet::new(&policy, 16);
     let mut latency_policy = policy.model().policy()?;
     latency_policy.set_intra_threads(args.intra_threads)?;
@@ -165,9 +195,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     drop(latency_policy); // its team's threads would take cores from the throughput runs
     let s = Summary::of_nanos(&nanos);
-    let single = throughput(&policy, &obs, 1, args.seconds)?;
+    let per_call = args.batch as f64;
+    let single = per_call * calls_per_second(&policy, &obs, 1, args.seconds)?;
     let multi = if args.threads > 1 {
-        throughput(&policy, &obs, args.threads, args.seconds)?
+        per_call * calls_per_second(&policy, &obs, args.threads, args.seconds)?
     } else {
         single
     };
@@ -184,6 +215,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         max_ms: s.max_ms,
         mean_ms: s.mean_ms,
         intra_threads: args.intra_threads,
+        batch: args.batch,
         threads: args.threads,
         throughput_obs_per_s: multi,
         throughput_1_thread_obs_per_s: single,
@@ -203,8 +235,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             1 => "one thread".to_string(),
             n => format!("{n} threads per observation"),
         };
+        let per_call = match args.batch {
+            1 => "one observation".to_string(),
+            n => format!("{n} observations"),
+        };
         println!(
-            "{} ({} engine{kernels}{weights}), one observation per call, {on}:",
+            "{} ({} engine{kernels}{weights}), {per_call} per call, {on}:",
             report.model, report.engine
         );
         print!(

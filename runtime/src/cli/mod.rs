@@ -66,8 +66,13 @@ pub enum EngineArg {
 }
 
 impl ModelArgs {
-    /// Loads the policy.
+    /// Loads the policy for one observation per call.
     pub fn load(&self) -> anyhow::Result<Policy> {
+        self.load_batched(1)
+    }
+
+    /// Loads the policy for `batch` observations per call (a graph with a symbolic batch).
+    pub fn load_batched(&self, batch: usize) -> anyhow::Result<Policy> {
         let opts = LoadOptions {
             task: self.task.clone(),
             obs_kind: self.obs_kind.map(|k| match k {
@@ -84,7 +89,7 @@ impl ModelArgs {
                 DenseWeightsArg::F32 => WeightPrecision::F32,
                 DenseWeightsArg::Bf16 => WeightPrecision::Bf16,
             },
-            batch: 1,
+            batch,
         };
         let policy = Policy::load_with(&self.model, &opts)
             .with_context(|| format!("loading {}", self.model.display()))?;
@@ -135,9 +140,9 @@ impl ModelArgs {
             ),
         };
         let batch = match info.batch_symbol.as_deref() {
-            Some("") => "its unnamed batch dimension bound to 1".to_string(),
-            Some(sym) => format!("its symbolic batch `{sym}` bound to 1"),
-            None => "its fixed batch of 1".to_string(),
+            Some("") => format!("its unnamed batch dimension bound to {}", info.batch),
+            Some(sym) => format!("its symbolic batch `{sym}` bound to {}", info.batch),
+            None => format!("its fixed batch of {}", info.batch),
         };
         Some(format!(
             "note: {} has no d3rq metadata; assumed: {task}; {observations}; {batch}; {} actions \

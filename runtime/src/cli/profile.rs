@@ -11,13 +11,22 @@ use tract_onnx::prelude::*;
 pub struct Args {
     #[command(flatten)]
     model: ModelArgs,
-    /// Runs to take the per-step medians over.
+    /// Runs to take the per-step medians over (1 to 1000000).
     #[arg(long, default_value_t = 1000)]
     runs: usize,
 }
 
+/// The most runs a profile keeps (every step's time of every run is kept for the medians).
+const MAX_RUNS: usize = 1_000_000;
+
 /// Runs the subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if !(1..=MAX_RUNS).contains(&args.runs) {
+        anyhow::bail!(
+            "--runs {}: profile 1 to {MAX_RUNS} runs (the medians need at least one)",
+            args.runs
+        );
+    }
     let mut policy = args.model.load()?;
     let obs = ObsSet::new(&policy, 16);
     for i in 0..200 {

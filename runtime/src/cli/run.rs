@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use dmc::video::GifRecorder;
 use dmc::{PixelEnv, PixelOptions, StateEnv};
+use runtime::flags::Hertz;
 use runtime::realtime::{self, RealtimeApplied, RealtimeOptions};
 use runtime::schedule::{FixedRateScheduler, MonotonicClock, DEFAULT_SPIN};
 use runtime::stats::{LatencyRecorder, LoopReport};
@@ -32,9 +33,10 @@ pub struct Args {
     /// Seed of the first episode (dm_control's task seed); later episodes continue it.
     #[arg(long, default_value_t = 0)]
     seed: u32,
-    /// Control rate in Hz (default: the task's, 1 / (control timestep × action repeat)).
-    #[arg(long, conflicts_with = "fast")]
-    hz: Option<f64>,
+    /// Control rate in Hz, 0.1 to 100000 (default: the task's, 1 / (control timestep ×
+    /// action repeat)).
+    #[arg(long, conflicts_with = "fast", value_parser = Hertz::parse)]
+    hz: Option<Hertz>,
     /// Run as fast as possible instead of in real time.
     #[arg(long)]
     fast: bool,
@@ -151,6 +153,15 @@ fn check_bounds(policy: &Policy, low: &[f64], high: &[f64], task: &str) -> Resul
 
 /// `runtime run`.
 pub fn run(args: Args) -> Result<()> {
+    if args.episodes == 0 {
+        bail!("--episodes 0: run at least 1 episode");
+    }
+    // Checked before the run, so a path that cannot be written does not waste the episodes.
+    for (flag, path) in [("--gif", &args.gif), ("--trace", &args.trace)] {
+        if let Some(path) = path {
+            check_output_path(flag, path)?;
+        }
+    }
     if let Some(gl) = args.gl {
         mujoco::gl::init(gl)?;
     }
@@ -243,8 +254,7 @@ pub fn run(args: Args) -> Result<()> {
     let ticks_per_episode = (env.step_limit() as usize).div_ceil(action_repeat);
     let period = match (args.fast, args.hz) {
         (true, _) => Duration::ZERO,
-        (_, Some(hz)) if hz > 0.0 && hz.is_finite() => Duration::from_secs_f64(1.0 / hz),
-        (_, Some(hz)) => bail!("--hz must be a positive number, got {hz}"),
+        (_, Some(hz)) => hz.period(),
         _ => Duration::from_secs_f64(control_dt),
     };
 
@@ -264,7 +274,15 @@ pub fn run(args: Args) -> Result<()> {
         _ => Vec::new(),
     };
 
-    let total_ticks = ticks_per_episode * args.episodes.max(1);
+    let total_ticks = ticks_per_episode
+        .checked_mul(args.episodes)
+        .filter(|&t| t <= MAX_TICKS)
+        .with_context(|| {
+            format!(
+                "--episodes {}: {ticks_per_episode} ticks each is more than the {MAX_TICKS} ticks one run keeps the latencies of in memory; run fewer episodes",
+                args.episodes
+            )
+        })?;
     let mut stages = Stages::new(total_ticks);
     // The trace file is created now, so a path that cannot be written fails before the run.
     let trace_file = match &args.trace {
@@ -290,7 +308,7 @@ pub fn run(args: Args) -> Result<()> {
     // After the real-time settings: the team's threads take the loop thread's priority.
     policy.set_intra_threads(args.intra_threads)?;
     let mut scheduler = FixedRateScheduler::new(MonotonicClock::new(), period, DEFAULT_SPIN);
-    for episode in 0..args.episodes.max(1) {
+    for episode in 0..args.episodes {
         let seed = (episode == 0).then_some(args.seed);
         match &mut plant {
             Plant::Pixels { env, .. } => {
@@ -382,19 +400,6 @@ pub fn run(args: Args) -> Result<()> {
         }
     }
 
-    if let (Some(rows), Some(file), Some(path)) = (&trace, trace_file, &args.trace) {
-        write_trace(file, rows)
-            .with_context(|| format!("writing --trace file {}", path.display()))?;
-        if !args.json {
-            println!("wrote {} ({} ticks)", path.display(), rows.len());
-        }
-    }
-    if let (Some(g), Some(path)) = (gif, args.gif.as_ref()) {
-        g.save(path)?;
-        if !args.json {
-            println!("wrote {} ({} frames)", path.display(), g.len());
-        }
-    }
     let mut rows: Vec<&LatencyRecorder> = Vec::new();
     for r in [
         &stages.render,
@@ -445,7 +450,45 @@ pub fn run(args: Args) -> Result<()> {
         println!("  dense weights: {}\n", info.dense_weights.name());
         print!("{}", report.to_table());
     }
+    // The files last: the returns and the table above are printed even if writing fails.
+    if let (Some(rows), Some(file), Some(path)) = (&trace, trace_file, &args.trace) {
+        write_trace(file, rows)
+            .with_context(|| format!("writing --trace file {}", path.display()))?;
+        if !args.json {
+            println!("wrote {} ({} ticks)", path.display(), rows.len());
+        }
+    }
+    if let (Some(g), Some(path)) = (gif, args.gif.as_ref()) {
+        g.save(path)?;
+        if !args.json {
+            println!("wrote {} ({} frames)", path.display(), g.len());
+        }
+    }
     Ok(())
+}
+
+/// Refuses an output path that cannot be a file: a directory, or one whose folder is missing.
+fn check_output_path(flag: &str, path: &std::path::Path) -> Result<()> {
+    if path.is_dir() {
+        bail!(
+            "{flag} {} is a directory: give a file path (e.g. {})",
+            path.display(),
+            path.join(if flag == "--gif" {
+                "episode.gif"
+            } else {
+                "ticks.csv"
+            })
+            .display()
+        );
+    }
+    match path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        Some(dir) if !dir.is_dir() => bail!(
+            "{flag} {}: the folder {} does not exist; create it first",
+            path.display(),
+            dir.display()
+        ),
+        _ => Ok(()),
+    }
 }
 
 /// One tick of a `--trace` file.
@@ -483,6 +526,10 @@ fn write_trace(file: std::fs::File, rows: &[TraceRow]) -> std::io::Result<()> {
     }
     w.flush()
 }
+
+/// The most ticks one run records (every tick's stage times are kept for the percentiles:
+/// ≈ 100 bytes a tick with a trace).
+const MAX_TICKS: usize = 10_000_000;
 
 /// Side of the frames of a state policy's GIF (rendered offline, so larger than the 84 px a
 /// pixel policy sees; DMC models keep MuJoCo's default 640×480 offscreen buffer).

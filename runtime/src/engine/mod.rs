@@ -96,6 +96,27 @@ pub(crate) fn guard_tract<T>(what: &str, f: impl FnOnce() -> TractResult<T>) -> 
     }
 }
 
+/// Refuses a typed model any of whose tensors exceeds [`crate::limits::MAX_TENSOR_ELEMENTS`]
+/// (or has a shape tract could not make concrete from a fixed input), before the test run
+/// would allocate it.
+fn check_tensor_sizes(typed: &TypedModel) -> TractResult<()> {
+    let limit = crate::limits::MAX_TENSOR_ELEMENTS;
+    for node in typed.nodes() {
+        for output in &node.outputs {
+            let Some(shape) = output.fact.shape.as_concrete() else {
+                continue;
+            };
+            if crate::limits::checked_numel(shape).is_none_or(|n| n > limit) {
+                anyhow::bail!(
+                    "node `{}` computes a tensor of shape {shape:?}, more than the runtime's limit of {limit} elements",
+                    node.name
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
 /// A tract plan for the fixed input shape: optimised, unless tract's optimiser changed what
 /// the graph computes.
 #[derive(Debug, Clone)]
@@ -135,6 +156,7 @@ impl TractEngine {
         let typed = model
             .with_input_fact(0, InferenceFact::dt_shape(dt, input_shape))?
             .into_typed()?;
+        check_tensor_sizes(&typed)?;
         let optimised = SimplePlan::new(typed.clone().into_optimized()?)?;
         let as_written = SimplePlan::new(typed)?;
         let mut engine = TractEngine {

@@ -102,11 +102,18 @@ pub fn rollout(args: RolloutArgs) -> Result<()> {
         (None, true) => Actions::Random(RandomState::new(args.seed.wrapping_add(1000))),
         (None, false) => bail!("give --actions FILE or --random"),
     };
-    let steps = match (&actions, args.steps) {
-        (_, Some(n)) => n,
-        (Actions::File(list), None) => list.len(),
-        _ => env.step_limit() as usize,
-    };
+    let steps =
+        match (&actions, args.steps) {
+            (Actions::File(list), Some(n)) if n > list.len() => bail!(
+            "--steps {n}, but {} holds {} action line(s): give --steps {} or fewer, or more lines",
+            args.actions.as_ref().map_or(String::new(), |p| p.display().to_string()),
+            list.len(),
+            list.len()
+        ),
+            (_, Some(n)) => n,
+            (Actions::File(list), None) => list.len(),
+            _ => env.step_limit() as usize,
+        };
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
     env.reset(Some(args.seed))?;

@@ -172,6 +172,11 @@ impl Compiler {
             Val::Buf { layout, .. } => *layout,
             _ => return unsupported("arithmetic on a raw uint8 tensor"),
         };
+        if numel(&dims) > crate::limits::MAX_TENSOR_ELEMENTS {
+            return unsupported(format!(
+                "a constant operand broadcast to {dims:?} is too large"
+            ));
+        }
         let operand = if k.f32s.len() == 1 {
             ConstOperand::Scalar(k.f32s[0])
         } else {

@@ -149,6 +149,7 @@ pub fn compile(
         })?;
     }
     let (buf, dims) = c.plain(output_name)?;
+    check_sizes(&c.planner.sizes())?;
     let labels = c.steps.iter().map(describe).collect();
     Ok(Program {
         steps: c.steps,
@@ -158,6 +159,24 @@ pub fn compile(
         output: (buf, numel(&dims)),
         labels,
     })
+}
+
+/// Refuses a program whose buffers exceed [`crate::limits`] before anything is allocated
+/// (the planner only counts sizes; [`Program::buffers`] allocates them).
+fn check_sizes(sizes: &[usize]) -> R<()> {
+    use crate::limits::{MAX_PROGRAM_ELEMENTS, MAX_TENSOR_ELEMENTS};
+    if let Some(big) = sizes.iter().find(|&&n| n > MAX_TENSOR_ELEMENTS) {
+        return unsupported(format!(
+            "a tensor of {big} elements exceeds the runtime's limit of {MAX_TENSOR_ELEMENTS}"
+        ));
+    }
+    let total = sizes.iter().try_fold(0usize, |a, &n| a.checked_add(n));
+    if total.is_none_or(|t| t > MAX_PROGRAM_ELEMENTS) {
+        return unsupported(format!(
+            "the program's buffers exceed the runtime's limit of {MAX_PROGRAM_ELEMENTS} elements"
+        ));
+    }
+    Ok(())
 }
 
 fn describe(s: &Step) -> String {

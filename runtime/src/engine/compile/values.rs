@@ -52,6 +52,8 @@ pub(super) enum Val {
     },
 }
 
+/// Elements of `dims`, saturating: a product that overflows is `usize::MAX`, which every
+/// size limit refuses (a wrapped product could pass for a small one).
 pub(super) fn numel(dims: &[usize]) -> usize {
-    dims.iter().product()
+    crate::limits::checked_numel(dims).unwrap_or(usize::MAX)
 }
