@@ -12,7 +12,10 @@
 //!   saved to a file;
 //! * [`CappedAlloc`]: a global allocator for fuzz test binaries that refuses any single
 //!   allocation above a cap (so "a file declares a 10¹² element tensor" aborts the test
-//!   instead of the machine swapping) and reports the peak of live heap bytes.
+//!   instead of the machine swapping) and reports the peak of live heap bytes;
+//! * [`cli`]: every value flag of a command, from its `--help`, given NaN, ±inf, 0, −1, 1e300,
+//!   u64::MAX and seeded numbers, must exit 0 or with a clear error (never a panic, an abort
+//!   or a hang).
 //!
 //! Why not cargo-fuzz: libFuzzer needs a nightly compiler, CI builds on stable, and the suite
 //! must run each target for a bounded ≈ 30 s. The same targets run for hours by hand with
@@ -22,6 +25,7 @@
 
 mod alloc;
 mod campaign;
+pub mod cli;
 mod mutate;
 
 pub use alloc::CappedAlloc;

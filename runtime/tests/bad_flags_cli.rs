@@ -107,9 +107,9 @@ fn counts_that_overflow_or_do_nothing_are_refused() {
     let out = runtime(&["profile", "--model", &s, "--runs", "0"]);
     refused(&out, "--runs 0", "profile --runs 0");
     let out = runtime(&["profile", "--model", &s, "--runs", "18446744073709551615"]);
-    refused(&out, "1 to 1000000", "profile --runs u64::MAX");
+    refused(&out, "1 to 100000", "profile --runs u64::MAX");
     let out = runtime(&["bench", "--model", &s, "--runs", "18446744073709551615"]);
-    refused(&out, "at most 10000000", "bench --runs u64::MAX");
+    refused(&out, "at most 1000000", "bench --runs u64::MAX");
     let out = runtime(&["bench", "--model", &s, "--warmup", "18446744073709551615"]);
     refused(&out, "--warmup", "bench --warmup u64::MAX");
     let out = runtime(&["bench", "--model", &s, "--threads", "18446744073709551615"]);

@@ -69,7 +69,7 @@ struct Report {
 }
 
 /// The most timed (or warm-up) runs of one benchmark.
-const MAX_RUNS: usize = 10_000_000;
+const MAX_RUNS: usize = 1_000_000;
 /// The most throughput threads.
 const MAX_THREADS: usize = 1024;
 

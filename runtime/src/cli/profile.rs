@@ -11,13 +11,13 @@ use tract_onnx::prelude::*;
 pub struct Args {
     #[command(flatten)]
     model: ModelArgs,
-    /// Runs to take the per-step medians over (1 to 1000000).
+    /// Runs to take the per-step medians over (1 to 100000).
     #[arg(long, default_value_t = 1000)]
     runs: usize,
 }
 
 /// The most runs a profile keeps (every step's time of every run is kept for the medians).
-const MAX_RUNS: usize = 1_000_000;
+const MAX_RUNS: usize = 100_000;
 
 /// Runs the subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
