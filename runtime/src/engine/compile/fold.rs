@@ -38,6 +38,7 @@ const FOLDABLE: &[&str] = &[
     "Where",
     "Range",
     "Expand",
+    "Transpose",
 ];
 
 /// Element-wise operators whose output shape follows from their inputs' shapes alone.
@@ -323,6 +324,15 @@ fn evaluate(n: &pb::NodeProto, inputs: &[Option<Const>]) -> R<Const> {
             })
         }
         "Range" => range(n, inputs),
+        "Transpose" => {
+            let x = arg(inputs, 0, n)?;
+            let rank = x.dims.len();
+            let perm = match attr_ints(n, "perm") {
+                Some(p) => permutation(&p, rank)?,
+                None => (0..rank).rev().collect(),
+            };
+            Ok(transposed(x, &perm))
+        }
         "Neg" => {
             let x = arg(inputs, 0, n)?;
             Ok(match &x.i64s {
@@ -335,6 +345,43 @@ fn evaluate(n: &pb::NodeProto, inputs: &[Option<Const>]) -> R<Const> {
         }
         op => arithmetic(op, arg(inputs, 0, n)?, arg(inputs, 1, n)?),
     }
+}
+
+/// `perm` checked as a permutation of `0..rank`.
+pub(super) fn permutation(perm: &[i64], rank: usize) -> R<Vec<usize>> {
+    let p: Vec<usize> = perm
+        .iter()
+        .map(|&a| axis_of(a, rank, "Transpose axis"))
+        .collect::<R<_>>()?;
+    let mut seen = vec![false; rank];
+    if p.len() != rank || p.iter().any(|&a| std::mem::replace(&mut seen[a], true)) {
+        return unsupported(format!("Transpose perm {perm:?} of rank {rank}"));
+    }
+    Ok(p)
+}
+
+/// `x` with its axes permuted: output axis `i` is input axis `perm[i]`.
+fn transposed(x: &Const, perm: &[usize]) -> Const {
+    let rank = x.dims.len();
+    let dims: Vec<usize> = perm.iter().map(|&p| x.dims[p]).collect();
+    let mut in_strides = vec![1usize; rank];
+    for i in (0..rank.saturating_sub(1)).rev() {
+        in_strides[i] = in_strides[i + 1] * x.dims[i + 1];
+    }
+    let strides: Vec<usize> = perm.iter().map(|&p| in_strides[p]).collect();
+    let mut idx = Vec::with_capacity(numel(&dims));
+    let mut pos = vec![0usize; rank];
+    for _ in 0..numel(&dims) {
+        idx.push(pos.iter().zip(&strides).map(|(p, s)| p * s).sum());
+        for d in (0..rank).rev() {
+            pos[d] += 1;
+            if pos[d] < dims[d] {
+                break;
+            }
+            pos[d] = 0;
+        }
+    }
+    x.pick(dims, &idx)
 }
 
 fn constant_of_shape(n: &pb::NodeProto, shape: &Const) -> R<Const> {
@@ -795,6 +842,22 @@ mod tests {
         let e = constant_of_shape(&node("ConstantOfShape", vec![]), &huge).unwrap_err();
         assert!(e.0.contains("exceeds"), "{e:?}");
         assert!(folded_len(&[usize::MAX, 2]).is_err());
+    }
+
+    #[test]
+    fn transposes_of_constants_permute_axes() {
+        let x = Const::floats(vec![2, 3], vec![0., 1., 2., 3., 4., 5.]);
+        let t = transposed(&x, &[1, 0]);
+        assert_eq!(
+            (t.dims.clone(), t.f32s.to_vec()),
+            (vec![3, 2], vec![0., 3., 1., 4., 2., 5.])
+        );
+        let x = Const::floats(vec![1, 2, 2, 3], (0..12).map(|v| v as f32).collect());
+        let t = transposed(&x, &[0, 3, 1, 2]);
+        assert_eq!(t.dims, vec![1, 3, 2, 2]);
+        assert_eq!(t.f32s[..4], [0., 3., 6., 9.]);
+        assert!(permutation(&[0, 0, 1], 3).is_err() && permutation(&[0, 1], 3).is_err());
+        assert_eq!(permutation(&[0, -1, 1], 3).unwrap(), vec![0, 2, 1]);
     }
 
     #[test]

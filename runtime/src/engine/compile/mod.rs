@@ -63,6 +63,7 @@ const OPERATORS: &[(&str, OpCompiler)] = &[
     ("Flatten", shape::flatten),
     ("Reshape", shape::reshape),
     ("Expand", shape::expand),
+    ("Transpose", shape::transpose),
     ("Squeeze", shape::squeeze_or_unsqueeze),
     ("Unsqueeze", shape::squeeze_or_unsqueeze),
     ("Relu", |c, n, o| c.unary(n, o, Unary::Relu)),

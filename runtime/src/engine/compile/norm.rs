@@ -108,6 +108,11 @@ impl Compiler {
                 "LayerNormalization axis {axis} of a rank-{rank} value"
             ));
         }
+        if attr_i(n, super::layer_norm_pattern::SINGLE_AXIS) == Some(1) && axis != rank - 1 {
+            return unsupported(format!(
+                "a layer normalisation written out over axis {axis} of a rank-{rank} value (only the last axis)"
+            ));
+        }
         if attr_i(n, "stash_type").unwrap_or(1) != 1 {
             return unsupported("LayerNormalization stash_type");
         }

@@ -1,7 +1,8 @@
 //! Operators that change what a value is called or how it is shaped, not its values:
-//! Identity, Cast, Flatten, Reshape, Squeeze, Unsqueeze, and Expand to the shape a value
-//! already has.
+//! Identity, Cast, Flatten, Reshape, Squeeze, Unsqueeze, Expand to the shape a value already
+//! has, and Transpose between channels-last and channels-first images.
 
+use super::super::program::Step;
 use super::attrs::{attr_i, attr_ints, input, optional_input};
 use super::values::{numel, Layout, Val};
 use super::{unsupported, Compiler, Unsupported, R};
@@ -78,6 +79,82 @@ pub(super) fn expand(c: &mut Compiler, n: &pb::NodeProto, out: &str) -> R<()> {
     c.alias(src, out, None)
 }
 
+/// `Transpose`. JAX/Flax and TensorFlow keep images channels-last (NHWC) and their exporters
+/// wrap each run of ONNX's channels-first convolutions in `Transpose(0,3,1,2)` …
+/// `Transpose(0,2,3,1)`. Channels-last is the layout the native convolutions keep anyway, so
+/// into NCHW is a change of the value's layout (no step), and back to NHWC is a rename when
+/// the channels fill their stride (else one compaction step). A transpose that keeps every
+/// dimension above 1 in order is a reshape. Other transposes of computed values are not
+/// compiled (constants are folded).
+pub(super) fn transpose(c: &mut Compiler, n: &pb::NodeProto, out: &str) -> R<()> {
+    let src = input(n, 0)?;
+    let dims = c.dims(src)?;
+    let rank = dims.len();
+    let perm = match attr_ints(n, "perm") {
+        Some(p) => p,
+        None => (0..rank as i64).rev().collect(),
+    };
+    let perm = super::fold::permutation(&perm, rank)?;
+    let new: Vec<usize> = perm.iter().map(|&p| dims[p]).collect();
+    let kept_order = {
+        let big: Vec<usize> = perm.iter().copied().filter(|&p| dims[p] != 1).collect();
+        big.windows(2).all(|w| w[0] < w[1])
+    };
+    if kept_order {
+        return c.reshape_to(n, out, new);
+    }
+    let layout = match c.val(src)? {
+        Val::Buf { layout, .. } => Some(*layout),
+        Val::Lut { .. } => Some(Layout::Plain),
+        _ => None,
+    };
+    match (perm.as_slice(), layout) {
+        // NHWC → NCHW: the same memory read as channels-last.
+        ([0, 3, 1, 2], Some(Layout::Plain)) if dims[0] == 1 => {
+            c.plain(src)?;
+            c.alias(src, out, Some(new))?;
+            c.set_layout(out, Layout::Hwc { cs: dims[3] });
+            Ok(())
+        }
+        // Channels-last NCHW → NHWC: plain memory once the channels are contiguous.
+        ([0, 2, 3, 1], Some(Layout::Hwc { cs })) => {
+            let (ch, h, w) = (dims[1], dims[2], dims[3]);
+            if cs == ch {
+                c.alias(src, out, Some(new))?;
+                c.set_layout(out, Layout::Plain);
+                return Ok(());
+            }
+            let Val::Buf { buf, .. } = c.val(src)?.clone() else {
+                return unsupported("Transpose of a value that is not a buffer");
+            };
+            let len = h * w * ch;
+            let dst = c.planner.take(len);
+            // A copy without padding is the compaction [h][w][cs] → [h][w][ch].
+            c.push(Step::Pad {
+                src: buf,
+                dst,
+                chw: (ch, h, w),
+                strides: (1, w * cs, cs),
+                top_left: (0, 0),
+                padded_w: w,
+                len,
+            });
+            c.set(
+                out,
+                Val::Buf {
+                    buf: dst,
+                    dims: new,
+                    layout: Layout::Plain,
+                },
+            );
+            Ok(())
+        }
+        _ => unsupported(format!(
+            "Transpose {perm:?} of a computed {dims:?} (only between NHWC and NCHW images)"
+        )),
+    }
+}
+
 /// Squeeze and Unsqueeze, with their axes as an attribute (opset < 13) or a constant input.
 pub(super) fn squeeze_or_unsqueeze(c: &mut Compiler, n: &pb::NodeProto, out: &str) -> R<()> {
     let dims = c.dims(input(n, 0)?)?;
@@ -99,6 +176,13 @@ pub(super) fn squeeze_or_unsqueeze(c: &mut Compiler, n: &pb::NodeProto, out: &st
 impl Compiler {
     /// `out` is `n`'s first input reshaped to `new`; a channels-last image flattened to
     /// `[1, C·H·W]` keeps its memory order (the dense layer that reads it permutes its weights).
+    /// Sets the layout of buffer value `name` (after an alias that changed what it is).
+    fn set_layout(&mut self, name: &str, layout: Layout) {
+        if let Some(Val::Buf { layout: l, .. }) = self.vals.get_mut(name) {
+            *l = layout;
+        }
+    }
+
     fn reshape_to(&mut self, n: &pb::NodeProto, out: &str, new: Vec<usize>) -> R<()> {
         let src = input(n, 0)?;
         let dims = self.dims(src)?;

@@ -731,6 +731,138 @@ fn layer_norm_as_one_operator_or_written_out() {
     declines("a mean read twice", leaky, "ReduceMean");
 }
 
+/// LayerNorm as jax2onnx writes it (opset 18 axes inputs): the second moment
+/// `E[x²] − E[x]²`, clamped at 0, over axis `axis` of the input.
+fn second_moment_layer_norm(input: &[usize], axis: i64) -> Case {
+    let mut c = case(
+        input,
+        vec![
+            node(
+                "ReduceMean",
+                &["x", "axes"],
+                &["m"],
+                vec![attr_int("keepdims", 1)],
+            ),
+            node("Sub", &["x", "m"], &["xc"], vec![]),
+            node("Mul", &["x", "x"], &["x2"], vec![]),
+            node(
+                "ReduceMean",
+                &["x2", "axes"],
+                &["m2"],
+                vec![attr_int("keepdims", 1)],
+            ),
+            node("Mul", &["m", "m"], &["mm"], vec![]),
+            node("Sub", &["m2", "mm"], &["var"], vec![]),
+            node("Max", &["var", "zero"], &["var0"], vec![]),
+            node("Add", &["var0", "eps"], &["ve"], vec![]),
+            node("Sqrt", &["ve"], &["sd"], vec![]),
+            node("Div", &["xc", "sd"], &["n"], vec![]),
+            node("Mul", &["n", "gamma"], &["g"], vec![]),
+            node("Add", &["g", "beta"], &["y"], vec![]),
+        ],
+        vec![
+            i64_tensor("axes", &[1], vec![axis]),
+            scalar("zero", 0.0),
+            scalar("eps", 1e-6),
+            weight("gamma", &[*input.last().unwrap() as i64], 61),
+            weight("beta", &[*input.last().unwrap() as i64], 62),
+        ],
+    );
+    c.opset = 18;
+    c
+}
+
+#[test]
+fn layer_norm_as_jax2onnx_writes_it() {
+    let c = second_moment_layer_norm(&[1, 16], 1);
+    assert_eq!(steps(&c), 1, "one layer norm step");
+    agrees("jax2onnx's LayerNorm over axis 1 of [1, 16]", c);
+    agrees("… over axis -1", second_moment_layer_norm(&[1, 16], -1));
+    // Over a middle axis it is no layer normalisation over the last: declined.
+    let mut middle = second_moment_layer_norm(&[1, 4, 16], 1);
+    middle
+        .consts
+        .retain(|t| t.name != "gamma" && t.name != "beta");
+    middle.consts.push(weight("gamma", &[4, 1], 61));
+    middle.consts.push(weight("beta", &[4, 1], 62));
+    declines("a mean over a middle axis", middle, "only the last axis");
+}
+
+#[test]
+fn transposes_between_channels_last_and_first_images() {
+    // An NHWC input wrapped for ONNX's NCHW Conv and back, as jax2onnx and tf2onnx write it;
+    // 4 output channels (compacted from the 16-lane stride) and 16 (a rename).
+    for cout in [4, 16] {
+        let c = case(
+            &[1, 6, 6, 3],
+            vec![
+                node(
+                    "Transpose",
+                    &["x"],
+                    &["t"],
+                    vec![attr_ints("perm", &[0, 3, 1, 2])],
+                ),
+                node("Conv", &["t", "w", "b"], &["c"], vec![]),
+                node(
+                    "Transpose",
+                    &["c"],
+                    &["back"],
+                    vec![attr_ints("perm", &[0, 2, 3, 1])],
+                ),
+                node("Relu", &["back"], &["r"], vec![]),
+                node("Reshape", &["r", "flat"], &["f"], vec![]),
+                node("Gemm", &["f", "d"], &["y"], vec![attr_int("transB", 1)]),
+            ],
+            vec![
+                weight("w", &[cout, 3, 3, 3], 71),
+                weight("b", &[cout], 72),
+                i64_tensor("flat", &[2], vec![1, -1]),
+                weight("d", &[5, 16 * cout], 73),
+            ],
+        );
+        agrees(&format!("NHWC → Conv ({cout} channels) → NHWC"), c);
+    }
+    // Moving only unit dimensions is a reshape; a constant is permuted at load.
+    agrees(
+        "Transpose of [1, 6] to [6, 1]",
+        case(
+            &[1, 6],
+            vec![node("Transpose", &["x"], &["y"], vec![])],
+            vec![],
+        ),
+    );
+    agrees(
+        "x + Transpose(constant)",
+        case(
+            &[2, 3],
+            vec![
+                node(
+                    "Transpose",
+                    &["k"],
+                    &["kt"],
+                    vec![attr_ints("perm", &[1, 0])],
+                ),
+                node("Add", &["x", "kt"], &["y"], vec![]),
+            ],
+            vec![weight("k", &[3, 2], 74)],
+        ),
+    );
+    declines(
+        "a general transpose of a computed value",
+        case(
+            &[1, 3, 4],
+            vec![node(
+                "Transpose",
+                &["x"],
+                &["y"],
+                vec![attr_ints("perm", &[0, 2, 1])],
+            )],
+            vec![],
+        ),
+        "only between NHWC and NCHW",
+    );
+}
+
 /// The number of steps `c` compiles to.
 fn steps(c: &Case) -> usize {
     let proto = c.proto();
