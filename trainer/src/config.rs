@@ -326,6 +326,36 @@ fn one_line(message: &str) -> String {
     message.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
+/// The largest whole number a TOML layer holds (its integers are signed 64-bit).
+pub const MAX_TOML_INTEGER: u64 = i64::MAX as u64;
+
+/// A schema error in one line; serde's "invalid value: integer `-1`, expected u64 in `key`"
+/// (a negative count, or a number too large for TOML, which `--set` passes on as a string)
+/// becomes the range the key takes.
+fn schema_error(e: &toml::de::Error) -> ConfigError {
+    let text = one_line(&e.to_string());
+    let unsigned = text.contains("expected u64") || text.contains("expected usize");
+    let key = text
+        .rsplit_once(" in `")
+        .and_then(|(_, k)| k.strip_suffix('`'))
+        .filter(|_| unsigned && (text.contains("integer `") || text.contains("string \"")));
+    match key {
+        Some(key) => {
+            let after = |open: &str, close: char| {
+                text.split_once(open)
+                    .and_then(|(_, rest)| rest.split(close).next())
+            };
+            let given = after("integer `", '`')
+                .or_else(|| after("string \"", '"'))
+                .unwrap_or("?");
+            ConfigError::Schema(format!(
+                "`{key}` = {given}: must be a whole number from 0 to {MAX_TOML_INTEGER}"
+            ))
+        }
+        None => ConfigError::Schema(text),
+    }
+}
+
 /// Copies `layer` over `base`, key by key (the config is flat). `v_max = "auto"` removes the key.
 fn merge(base: &mut Table, layer: &Table) {
     for (k, v) in layer {
@@ -436,7 +466,7 @@ impl Config {
 
         let config: Config = Value::Table(table)
             .try_into()
-            .map_err(|e: toml::de::Error| ConfigError::Schema(one_line(&e.to_string())))?;
+            .map_err(|e: toml::de::Error| schema_error(&e))?;
         config.validate()?;
         Ok(config)
     }
@@ -479,7 +509,7 @@ impl Config {
         merge(&mut table, flags);
         let config: Config = Value::Table(table)
             .try_into()
-            .map_err(|e: toml::de::Error| ConfigError::Schema(one_line(&e.to_string())))?;
+            .map_err(|e: toml::de::Error| schema_error(&e))?;
         config.validate()?;
         Ok(config)
     }
@@ -510,6 +540,13 @@ impl Config {
                 key: "stddev_schedule",
                 reason: e.to_string(),
             })
+    }
+
+    /// How long an env worker process may take to answer (`worker_timeout_seconds`); a value
+    /// out of range (a `Config` built without [`Config::validate`]) means the default.
+    pub fn worker_timeout(&self) -> std::time::Duration {
+        runtime::flags::Seconds::positive(self.worker_timeout_seconds)
+            .map_or(dmc::ProcessOptions::DEFAULT_REPLY_TIMEOUT, |s| s.duration())
     }
 
     /// Agent steps of uniform random acting before learning starts.
@@ -586,13 +623,13 @@ impl Config {
         if self.actor_sync_every == 0 {
             return bad("actor_sync_every", "must be at least 1");
         }
-        if !(self.worker_timeout_seconds > 0.0
-            && std::time::Duration::try_from_secs_f64(self.worker_timeout_seconds).is_ok())
-        {
-            return bad(
-                "worker_timeout_seconds",
-                "must be a positive number of seconds",
-            );
+        if let Err(mut e) = runtime::flags::Seconds::positive(self.worker_timeout_seconds) {
+            // 1e30 as written, not as its 31 digits.
+            let v = self.worker_timeout_seconds;
+            if v.abs() >= 1e6 {
+                e.value = format!("{v:e}");
+            }
+            return bad("worker_timeout_seconds", &e.to_string());
         }
         if self.eval_every_frames == 0 || self.checkpoint_every_frames == 0 {
             return bad(
@@ -735,6 +772,27 @@ mod tests {
         assert!(e.contains("stddev_schedule"), "{e}");
         let e = resolve(&["obs=rgb"]).unwrap_err().to_string();
         assert!(e.contains("rgb"), "{e}");
+        for bad in ["1e30", "nan", "-1", "inf", "0"] {
+            let e = resolve(&[&format!("worker_timeout_seconds={bad}")])
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("worker_timeout_seconds") && e.contains("at most 604800"),
+                "{bad}: {e}"
+            );
+        }
+        for bad in [
+            "train_frames=-1",
+            "train_frames=99999999999999999999",
+            "seed=-1",
+        ] {
+            let e = resolve(&[bad]).unwrap_err().to_string();
+            let key = bad.split('=').next().unwrap();
+            assert!(
+                e.contains(&format!("`{key}`")) && e.contains("from 0 to 9223372036854775807"),
+                "{bad}: {e}"
+            );
+        }
         assert!(matches!(
             parse_set("novalue"),
             Err(ConfigError::SetSyntax(_))

@@ -1,9 +1,8 @@
 //! `trainer actor --broker URL`: act for a run on another machine (see `trainer::broker`).
 
-use std::time::Duration;
-
 use anyhow::{Context, Result};
 use clap::Args;
+use runtime::flags::{FlagError, Seconds};
 
 use trainer::broker::{run_actor, ActorOptions};
 
@@ -19,33 +18,25 @@ pub struct ActorArgs {
     run: Option<String>,
     /// Seconds to wait for a learner that is not, or no longer, running (and to retry an
     /// unreachable broker) before exiting.
-    #[arg(long, default_value_t = 120.0, value_name = "SECONDS")]
-    learner_timeout: f64,
+    #[arg(long, default_value = "120", value_name = "SECONDS", value_parser = seconds, allow_negative_numbers = true)]
+    learner_timeout: Seconds,
     /// libtorch threads for the policy.
     #[arg(long, default_value_t = 1)]
     threads: usize,
     /// Seconds between looks for newer weights within an episode (also fetched between
     /// episodes). Each fetch moves the whole policy: ≈ 12 MB for the default pixel agent.
-    #[arg(long, default_value_t = 1.0, value_name = "SECONDS")]
-    weights_every: f64,
+    #[arg(long, default_value = "1", value_name = "SECONDS", value_parser = seconds, allow_negative_numbers = true)]
+    weights_every: Seconds,
 }
 
 /// Joins the run and acts until it finishes.
 pub fn run(args: ActorArgs) -> Result<()> {
-    for (flag, v) in [
-        ("--learner-timeout", args.learner_timeout),
-        ("--weights-every", args.weights_every),
-    ] {
-        if !(v.is_finite() && v >= 0.0) {
-            anyhow::bail!("{flag} {v}: give a number of seconds ≥ 0");
-        }
-    }
     let options = ActorOptions {
         url: args.broker,
         run: args.run,
-        learner_timeout: Duration::from_secs_f64(args.learner_timeout),
+        learner_timeout: args.learner_timeout.duration(),
         threads: args.threads,
-        weights_every: Duration::from_secs_f64(args.weights_every),
+        weights_every: args.weights_every.duration(),
     };
     let summary = run_actor(&options, &mut |line| eprintln!("{line}")).context("actor failed")?;
     println!(
@@ -53,4 +44,19 @@ pub fn run(args: ActorArgs) -> Result<()> {
         summary.run, summary.actor, summary.episodes
     );
     Ok(())
+}
+
+/// [`Seconds::parse`], the value named as typed (`1e300`, not its 301 digits).
+fn seconds(s: &str) -> Result<Seconds, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number"))?;
+    Seconds::new(v).map_err(|e| {
+        FlagError {
+            value: s.trim().to_string(),
+            ..e
+        }
+        .to_string()
+    })
 }

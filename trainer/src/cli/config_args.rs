@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use clap::Args;
 use toml::{Table, Value};
 
-use trainer::config::UserLayers;
+use trainer::config::{UserLayers, MAX_TOML_INTEGER};
 
 /// Configuration flags: named ones for the common keys, `--set key=value` for every key.
 #[derive(Debug, Clone, Args, Default)]
@@ -20,10 +20,10 @@ pub struct ConfigArgs {
     #[arg(long, value_parser = ["distributional", "scalar"])]
     pub critic: Option<String>,
     /// Random seed.
-    #[arg(long)]
+    #[arg(long, value_parser = toml_integer)]
     pub seed: Option<u64>,
     /// Total training frames (agent steps × action repeat).
-    #[arg(long)]
+    #[arg(long, value_parser = toml_integer)]
     pub frames: Option<u64>,
     /// Where run directories go (default runs/).
     #[arg(long)]
@@ -32,10 +32,10 @@ pub struct ConfigArgs {
     #[arg(long, value_parser = ["cpu", "cuda", "auto"])]
     pub device: Option<String>,
     /// libtorch intra-op threads (0: libtorch's default).
-    #[arg(long)]
+    #[arg(long, value_parser = toml_count)]
     pub threads: Option<usize>,
     /// Local actor threads (1: DrQ-v2's synchronous loop; 0 with --broker: remote actors only).
-    #[arg(long)]
+    #[arg(long, value_parser = toml_count)]
     pub actors: Option<usize>,
     /// Keep the replay in checkpoints so resume continues it.
     #[arg(long)]
@@ -60,6 +60,7 @@ impl ConfigArgs {
         put("task", self.task.clone().map(Value::String));
         put("obs", self.obs.clone().map(Value::String));
         put("critic", self.critic.clone().map(Value::String));
+        // The parsers keep every number within i64 (TOML's integers): no cast wraps.
         put("seed", self.seed.map(|s| Value::Integer(s as i64)));
         put(
             "train_frames",
@@ -88,5 +89,34 @@ impl ConfigArgs {
             sets: self.sets.clone(),
             flags: self.flags(),
         }
+    }
+}
+
+/// A whole number a TOML layer can hold (0 to `i64::MAX`): the named flags become TOML values,
+/// and a larger `u64` would wrap to a negative one (`--frames 18446744073709551615` was -1).
+fn toml_integer(s: &str) -> Result<u64, String> {
+    let max = MAX_TOML_INTEGER;
+    match s.trim().parse::<u64>() {
+        Ok(v) if v <= max => Ok(v),
+        _ => Err(format!("`{s}` is not a whole number from 0 to {max}")),
+    }
+}
+
+/// [`toml_integer`] for counts.
+fn toml_count(s: &str) -> Result<usize, String> {
+    toml_integer(s).and_then(|v| usize::try_from(v).map_err(|e| e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_beyond_toml_integers_are_refused_not_wrapped() {
+        let e = toml_integer("18446744073709551615").unwrap_err();
+        assert!(e.contains("from 0 to 9223372036854775807"), "{e}");
+        assert!(toml_integer("-1").is_err());
+        assert_eq!(toml_integer("9223372036854775807"), Ok(i64::MAX as u64));
+        assert_eq!(toml_count("4"), Ok(4));
     }
 }

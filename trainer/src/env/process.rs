@@ -56,7 +56,7 @@ impl ProcessPixelAgentEnv {
         let options = pixel_options(config);
         let size = options.size as usize;
         let process_options = dmc::ProcessOptions {
-            reply_timeout: std::time::Duration::from_secs_f64(config.worker_timeout_seconds),
+            reply_timeout: config.worker_timeout(),
             ..Default::default()
         };
         let env = dmc::VecPixelEnv::spawn_processes_with(
