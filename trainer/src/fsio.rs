@@ -6,6 +6,8 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+use crate::temp_file::TempPath;
+
 /// A write that failed, naming the file.
 #[derive(Debug, thiserror::Error)]
 #[error("writing {path}: {source}")]
@@ -17,47 +19,73 @@ pub struct WriteError {
     pub source: std::io::Error,
 }
 
-fn tmp_path(path: &Path) -> PathBuf {
-    let mut name = path
-        .file_name()
-        .map(|n| n.to_os_string())
-        .unwrap_or_default();
-    name.push(format!(".{}.tmp", std::process::id()));
-    path.with_file_name(name)
+/// Creates the directories above `path`; where one of them is a file (`/etc/passwd/x`), says so
+/// rather than "File exists".
+pub fn create_parent_dirs(path: &Path) -> Result<(), WriteError> {
+    let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) else {
+        return Ok(());
+    };
+    std::fs::create_dir_all(dir).map_err(|source| WriteError {
+        path: path.to_path_buf(),
+        source: match file_in_the_way(path) {
+            Some(file) => not_a_directory(&file),
+            None => source,
+        },
+    })
 }
 
-/// Writes `path` atomically with `fill` writing the content.
+/// The nearest existing ancestor of `path`'s directory when it is not a directory (so `path`
+/// cannot be written): `/etc/passwd` for `/etc/passwd/x.onnx`.
+pub fn file_in_the_way(path: &Path) -> Option<PathBuf> {
+    path.parent()?
+        .ancestors()
+        .filter(|a| !a.as_os_str().is_empty())
+        .find(|a| a.exists())
+        .filter(|a| !a.is_dir())
+        .map(Path::to_path_buf)
+}
+
+/// The error for [`file_in_the_way`].
+pub fn not_a_directory(file: &Path) -> std::io::Error {
+    std::io::Error::other(format!(
+        "{} is not a directory (a file is there), so nothing can be written under it; give a \
+         path in a directory",
+        file.display()
+    ))
+}
+
+/// Makes a rename into `path`'s directory durable.
+pub fn sync_parent_dir(path: &Path) {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        if let Ok(d) = File::open(dir) {
+            let _ = d.sync_all();
+        }
+    }
+}
+
+/// Writes `path` atomically with `fill` writing the content: into a [`TempPath`] beside it,
+/// synced, then renamed over it (an error or a signal leaves no temporary).
 pub fn write_atomically(
     path: &Path,
     fill: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
 ) -> Result<(), WriteError> {
-    let err = |source| WriteError {
-        path: path.to_path_buf(),
-        source,
-    };
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(err)?;
-    }
-    let tmp = tmp_path(path);
+    create_parent_dirs(path)?;
     let result = (|| {
-        let mut w = BufWriter::with_capacity(1 << 20, File::create(&tmp)?);
+        let (tmp, file) = TempPath::create_file_beside(path)?;
+        let mut w = BufWriter::with_capacity(1 << 20, file);
         fill(&mut w)?;
         w.flush()?;
         let file = w.into_inner().map_err(|e| e.into_error())?;
         file.sync_all()?;
-        std::fs::rename(&tmp, path)?;
-        // Persist the rename itself.
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            if let Ok(d) = File::open(dir) {
-                let _ = d.sync_all();
-            }
-        }
+        drop(file);
+        tmp.persist(path)?;
+        sync_parent_dir(path);
         Ok(())
     })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.map_err(err)
+    result.map_err(|source| WriteError {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Writes `bytes` to `path` atomically.
@@ -88,6 +116,13 @@ mod tests {
             .map(|e| e.unwrap().file_name())
             .collect();
         assert_eq!(names.len(), 1, "{names:?}");
+        let e = write_bytes_atomically(&path.join("under-a-file.txt"), b"x")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(&format!("{} is not a directory", path.display())),
+            "{e}"
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

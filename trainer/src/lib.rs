@@ -7,7 +7,8 @@
 //! state), [`augment`] (random shift), [`replay`] (frame store, sampling, prefetch thread),
 //! [`schedule`] (σ schedules), [`rng`] (serialisable RNG), [`device`] (CPU/CUDA, threads),
 //! [`export`] (ONNX export of the policy), [`compare`] (curves of several runs and a published
-//! reference), [`broker`] (remote actors through Redis).
+//! reference), [`broker`] (remote actors through Redis), [`fsio`] and [`temp_file`] (atomic writes, temporaries
+//! that never outlive their use).
 
 #![warn(missing_docs)]
 
@@ -33,6 +34,7 @@ pub mod replay;
 pub mod rng;
 pub mod run_dir;
 pub mod schedule;
+pub mod temp_file;
 pub mod train;
 
 /// Tests run in parallel on a shared 2-core machine: libtorch's OpenMP teams (one per calling

@@ -89,7 +89,18 @@ fn main() -> Result<()> {
         // Before any thread exists; read when the first renderer is made, here or in a worker.
         std::env::set_var(mujoco::gl::GL_ENV, gl.name());
     }
-    match cli.command {
+    let result = dispatch(cli.command);
+    if result.is_err() {
+        // Threads still writing (a GIF encoder) would leave their temporaries as the process
+        // ends: remove them, and let no new one start.
+        let _cleanup = trainer::temp_file::remove_all_for_exit();
+        return result;
+    }
+    result
+}
+
+fn dispatch(command: Command) -> Result<()> {
+    match command {
         Command::Train(args) => cli::train_cmd::run(args)?,
         Command::Actor(args) => cli::actor_cmd::run(args)?,
         Command::Config(args) => {

@@ -31,6 +31,9 @@ pub struct ActorArgs {
 
 /// Joins the run and acts until it finishes.
 pub fn run(args: ActorArgs) -> Result<()> {
+    // Nothing of an actor's is worth a checkpoint: the learner keeps the episodes sent, and
+    // the one in progress is dropped (a resumed actor starts a new one).
+    super::stop_signals::quit_on_signal("actor (its episode in progress dropped)")?;
     let options = ActorOptions {
         url: args.broker,
         run: args.run,

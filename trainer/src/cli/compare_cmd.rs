@@ -43,6 +43,15 @@ pub struct CompareArgs {
 
 /// Runs the comparison.
 pub fn run(args: CompareArgs) -> Result<()> {
+    if args.max_frame == Some(0) {
+        bail!(
+            "--max-frame 0 is not a usable frame limit: the plot spans frames 0 to the limit; give \
+             a frame above 0 (e.g. --max-frame 100000), or leave it out to draw up to the longest \
+             run's last evaluation"
+        );
+    }
+    // A signal ends it at once; the plot or table being written goes with it.
+    super::stop_signals::quit_on_signal("compare")?;
     let mut curves = Vec::with_capacity(args.runs.len());
     for dir in &args.runs {
         curves.push(load_run(dir)?);
@@ -57,7 +66,10 @@ pub fn run(args: CompareArgs) -> Result<()> {
     }
     let max_frame = args.max_frame.unwrap_or(runs_last);
     if max_frame == 0 {
-        bail!("the runs have evaluated only at frame 0: nothing to draw yet (or pass --max-frame)");
+        bail!(
+            "the runs have evaluated only at frame 0: nothing to draw yet; compare them once \
+             they have evaluated later, or pass --max-frame FRAME (above 0) to draw up to it"
+        );
     }
     let frames = if args.at.is_empty() {
         (1..=max_frame / 20_000).map(|k| k * 20_000).collect()

@@ -5,7 +5,9 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use trainer::export::{export_policy_with, load_source, ExportOptions};
+use super::stop_signals;
+use trainer::export::{export_policy_with, load_source, ExportOptions, MAX_CHECK_OBSERVATIONS};
+use trainer::fsio::{file_in_the_way, not_a_directory};
 
 /// Options of `trainer export`.
 #[derive(Debug, Args)]
@@ -19,8 +21,9 @@ pub struct ExportArgs {
     /// Output file, e.g. models/cartpole_swingup.onnx.
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
-    /// Observations on which the file is compared with libtorch before it is put in place.
-    #[arg(long, default_value_t = 16)]
+    /// Observations on which the file is compared with libtorch before it is put in place
+    /// (1 to 1000000).
+    #[arg(long, default_value_t = 16, value_parser = check_count)]
     check_observations: usize,
 }
 
@@ -33,10 +36,16 @@ pub fn run(args: ExportArgs) -> Result<()> {
             args.out.display()
         );
     }
+    // Before anything is read: "File exists (os error 17)" said nothing of which path.
+    if let Some(file) = file_in_the_way(&args.out) {
+        bail!("--out {}: {}", args.out.display(), not_a_directory(&file));
+    }
+    // A signal ends the export at once; the file being checked goes with it.
+    stop_signals::quit_on_signal("export")?;
     let source = load_source(args.run.as_deref(), args.checkpoint.as_deref())
         .context("reading the policy to export")?;
     let options = ExportOptions {
-        check_observations: args.check_observations.max(1),
+        check_observations: args.check_observations,
         ..ExportOptions::default()
     };
     let report = export_policy_with(&source.policy, &source.metadata, &args.out, &options)
@@ -65,4 +74,17 @@ pub fn run(args: ExportArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// `--check-observations`: from 1 to [`MAX_CHECK_OBSERVATIONS`], refused before anything is
+/// allocated.
+fn check_count(s: &str) -> Result<usize, String> {
+    let max = MAX_CHECK_OBSERVATIONS;
+    match s.trim().parse::<usize>() {
+        Ok(n) if (1..=max).contains(&n) => Ok(n),
+        _ => Err(format!(
+            "`{s}` is not a count from 1 to {max}: each observation goes through the runtime \
+             one at a time, and the default 16 already catches a wrong layer"
+        )),
+    }
 }

@@ -21,6 +21,7 @@ use trainer::device;
 use trainer::obs_shape::{ObsShape, FRAME_CHANNELS};
 use trainer::replay::{BatchObs, HostBatch};
 use trainer::rng::Rng;
+use trainer::temp_file::TempPath;
 
 use super::bench_update::parse_variant;
 use super::precision_check::collect;
@@ -119,6 +120,8 @@ fn scalar(v: f64) -> Tensor {
 
 /// Runs the updates and writes the bundle.
 pub fn run(args: ParityBundleArgs) -> Result<()> {
+    // A signal ends it at once; the file being written goes with it.
+    super::stop_signals::quit_on_signal("parity-bundle")?;
     ensure!(
         args.updates > 0 && args.batch > 0,
         "--updates and --batch must be positive"
@@ -248,12 +251,16 @@ pub fn run(args: ParityBundleArgs) -> Result<()> {
         }
     }
     bundle.extend(weights(&agent, "after_last"));
-    // Written beside, then renamed: a stopped run leaves no half bundle under the name.
-    let partial = args.out.with_extension("npz.partial");
-    Tensor::write_npz(&bundle, &partial)
-        .with_context(|| format!("writing {}", partial.display()))?;
-    std::fs::rename(&partial, &args.out)
-        .with_context(|| format!("renaming {} to {}", partial.display(), args.out.display()))?;
+    // Written beside, then renamed: a stopped run leaves no half bundle under the name, and
+    // an error no temporary.
+    let (partial, file) = TempPath::create_file_beside(&args.out)
+        .with_context(|| format!("writing beside {}", args.out.display()))?;
+    drop(file);
+    Tensor::write_npz(&bundle, partial.path())
+        .with_context(|| format!("writing {}", partial.path().display()))?;
+    partial
+        .persist(&args.out)
+        .with_context(|| format!("renaming the bundle to {}", args.out.display()))?;
     println!("wrote {}", args.out.display());
     Ok(())
 }

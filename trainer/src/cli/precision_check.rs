@@ -234,6 +234,8 @@ fn write_plot(args: &PrecisionArgs, task: &str, summary: &[Comparison]) -> Resul
 
 /// Runs the check and prints the table.
 pub fn run(args: PrecisionArgs) -> Result<()> {
+    // A signal ends it at once; the file being written goes with it.
+    super::stop_signals::quit_on_signal("precision-check")?;
     ensure!(
         args.every > 0 && args.updates > 0,
         "--updates and --every must be positive"

@@ -2,6 +2,10 @@
 //! it is ([`trainer::train::StopRequest`]); a second one quits at once, losing only what came
 //! after the last checkpoint (as SIGKILL would).
 //!
+//! Commands without a run to keep (`export`, `compare`, `actor`) end at the first signal
+//! instead ([`quit_on_signal`]). Either way the temporary files being written are removed
+//! before the process ends ([`trainer::temp_file`]): `_exit` runs no destructor.
+//!
 //! A signal this process inherited as ignored stays ignored: `nohup` ignores SIGHUP and a
 //! script's background job (`trainer train … &`) SIGINT, and taking them over would stop runs
 //! their user meant to keep running.
@@ -12,6 +16,7 @@ use anyhow::{Context, Result};
 use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
 use signal_hook::iterator::Signals;
 
+use trainer::temp_file;
 use trainer::train::StopRequest;
 
 /// The signals that stop a run.
@@ -46,11 +51,40 @@ pub fn install(stop: &StopRequest) -> Result<()> {
                     );
                 } else {
                     eprintln!("\n{}: quitting without a checkpoint", name(signal));
+                    let _cleanup = temp_file::remove_all_for_exit();
                     // SAFETY: _exit ends the process at once and always may be called. It
                     // skips the exit handlers on purpose: OSMesa's joins llvmpipe's threads
                     // and hangs if another thread is rendering (as SIGKILL would not).
                     unsafe { libc::_exit(128 + signal) };
                 }
+            }
+        })
+        .context("cannot start the thread that watches for Ctrl-C")?;
+    Ok(())
+}
+
+/// Starts a thread that ends the process at the first stop signal, saying `what` stopped,
+/// after removing the temporary files being written (for commands with nothing to save).
+pub fn quit_on_signal(what: &'static str) -> Result<()> {
+    let watched: Vec<i32> = STOP_SIGNALS
+        .into_iter()
+        .filter(|&s| !inherited_as_ignored(s))
+        .collect();
+    let mut signals = Signals::new(&watched).context("cannot watch for Ctrl-C and SIGTERM")?;
+    std::thread::Builder::new()
+        .name("stop-signals".into())
+        .spawn(move || {
+            if let Some(signal) = signals.forever().next() {
+                // Held until _exit: nothing writes a new temporary after the cleanup.
+                let cleanup = temp_file::remove_all_for_exit();
+                let removed = match cleanup.removed() {
+                    0 => String::new(),
+                    n => format!("; {n} temporary file(s) removed"),
+                };
+                eprintln!("\n{}: {what} stopped{removed}", name(signal));
+                // SAFETY: _exit ends the process at once and always may be called; see
+                // `install` for why the exit handlers are skipped.
+                unsafe { libc::_exit(128 + signal) };
             }
         })
         .context("cannot start the thread that watches for Ctrl-C")?;

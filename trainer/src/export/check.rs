@@ -22,11 +22,25 @@ pub enum Observations {
     State(Vec<f32>),
 }
 
+/// The most observations a check may compare: each goes through the runtime one at a time
+/// (about a second per thousand pixel observations on a small CPU), and 16 already catch a
+/// wrong layer.
+pub const MAX_CHECK_OBSERVATIONS: usize = 1_000_000;
+
+/// Observations go through libtorch this many at a time, so a check's memory does not grow
+/// with its length (libtorch's activations of a million at once took 12.8 GB).
+const CHECK_CHUNK: usize = 256;
+
 impl Observations {
     /// `n` pseudo-random observations for the policy `meta` describes, from `seed`.
     pub fn random(meta: &PolicyMetadata, n: usize, seed: u64) -> Self {
+        Self::random_from(meta, n, &mut Rng::new(seed))
+    }
+
+    /// The next `n` observations of `rng`'s stream: chunks drawn one after another are the
+    /// observations [`Observations::random`] draws at once.
+    pub fn random_from(meta: &PolicyMetadata, n: usize, rng: &mut Rng) -> Self {
         let len = n * meta.obs_shape.iter().product::<usize>();
-        let mut rng = Rng::new(seed);
         match meta.obs_kind {
             ObsKind::Pixels => {
                 Observations::Pixels((0..len).map(|_| rng.below(256) as u8).collect())
@@ -75,23 +89,29 @@ pub fn reference_actions(
     obs: &Observations,
     n: usize,
 ) -> Result<Vec<f32>, tch::TchError> {
+    let twin = f32_cpu_twin(policy)?;
+    forward(twin.as_ref().unwrap_or(policy), obs, n)
+}
+
+/// An f32 CPU copy of `policy` where it computes otherwise (see [`reference_actions`]).
+fn f32_cpu_twin(policy: &Policy) -> Result<Option<Policy>, tch::TchError> {
     let spec = policy.spec();
     let needs_twin = spec.precision != Precision::F32
         || spec.mlp_precision != Precision::F32
         || policy.device() != Device::Cpu;
-    let twin;
-    let policy = if needs_twin {
-        let mut spec = *spec;
-        spec.precision = Precision::F32;
-        spec.mlp_precision = Precision::F32;
-        spec.channels_last = false;
-        let mut p = Policy::new(spec, Device::Cpu);
-        p.load_host_weights(&policy.host_weights()?)?;
-        twin = p;
-        &twin
-    } else {
-        policy
-    };
+    if !needs_twin {
+        return Ok(None);
+    }
+    let mut spec = *spec;
+    spec.precision = Precision::F32;
+    spec.mlp_precision = Precision::F32;
+    spec.channels_last = false;
+    let mut p = Policy::new(spec, Device::Cpu);
+    p.load_host_weights(&policy.host_weights()?)?;
+    Ok(Some(p))
+}
+
+fn forward(policy: &Policy, obs: &Observations, n: usize) -> Result<Vec<f32>, tch::TchError> {
     let shape = policy.spec().obs.batch_shape(n as i64);
     let batch = match obs {
         Observations::Pixels(v) => Tensor::f_from_slice(v)?.f_view(shape.as_slice())?,
@@ -119,23 +139,36 @@ pub fn check_file(
             info.metadata
         ));
     }
-    let obs = Observations::random(meta, n, seed);
-    let expected = reference_actions(policy, &obs, n).map_err(|e| format!("libtorch: {e}"))?;
+    if n > MAX_CHECK_OBSERVATIONS {
+        return Err(format!(
+            "{n} observations to check is more than {MAX_CHECK_OBSERVATIONS}, the most a check \
+             compares"
+        ));
+    }
+    let twin = f32_cpu_twin(policy).map_err(|e| format!("libtorch: {e}"))?;
+    let reference = twin.as_ref().unwrap_or(policy);
+    let mut rng = Rng::new(seed);
     let a = meta.action_dim();
     let mut max_abs_diff = 0.0f32;
-    for i in 0..n {
-        let got = match obs.get(i, n) {
-            HostObs::Pixels(p) => loaded.act(p),
-            HostObs::State(s) => loaded.act(s),
-        }
-        .map_err(|e| format!("observation {i}: {e}"))?;
-        for (g, e) in got.iter().zip(&expected[i * a..(i + 1) * a]) {
-            let d = (g - e).abs();
-            // NaN compares false: count it as a disagreement.
-            if d.is_nan() {
-                return Err(format!("observation {i}: runtime {got:?}, libtorch NaN"));
+    for start in (0..n).step_by(CHECK_CHUNK) {
+        let k = CHECK_CHUNK.min(n - start);
+        let obs = Observations::random_from(meta, k, &mut rng);
+        let expected = forward(reference, &obs, k).map_err(|e| format!("libtorch: {e}"))?;
+        for j in 0..k {
+            let i = start + j;
+            let got = match obs.get(j, k) {
+                HostObs::Pixels(p) => loaded.act(p),
+                HostObs::State(s) => loaded.act(s),
             }
-            max_abs_diff = max_abs_diff.max(d);
+            .map_err(|e| format!("observation {i}: {e}"))?;
+            for (g, e) in got.iter().zip(&expected[j * a..(j + 1) * a]) {
+                let d = (g - e).abs();
+                // NaN compares false: count it as a disagreement.
+                if d.is_nan() {
+                    return Err(format!("observation {i}: runtime {got:?}, libtorch NaN"));
+                }
+                max_abs_diff = max_abs_diff.max(d);
+            }
         }
     }
     Ok(Agreement {

@@ -21,7 +21,7 @@ pub mod policy_graph;
 pub mod weights;
 pub mod write;
 
-pub use check::{check_file, reference_actions, Agreement, Observations};
+pub use check::{check_file, reference_actions, Agreement, Observations, MAX_CHECK_OBSERVATIONS};
 pub use error::ExportError;
 pub use from_run::{checkpoint_path, load_source, ExportSource};
 pub use policy_graph::policy_model;

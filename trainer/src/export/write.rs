@@ -2,7 +2,7 @@
 //! the runtime against libtorch, and only then rename it into place (so neither a kill nor an
 //! exporter bug leaves a bad file at the destination).
 
-use std::fs::File;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use prost::Message;
@@ -13,7 +13,8 @@ use super::check::check_file;
 use super::error::ExportError;
 use super::policy_graph::policy_model;
 use crate::agent::Policy;
-use crate::fsio::{write_bytes_atomically, WriteError};
+use crate::fsio::{create_parent_dirs, sync_parent_dir, WriteError};
+use crate::temp_file::TempPath;
 
 /// How an export checks its file.
 #[derive(Debug, Clone, PartialEq)]
@@ -77,12 +78,22 @@ pub fn export_policy_with(
     let model = policy_model(policy, metadata)?;
     let nodes = model.graph.as_ref().map_or(0, |g| g.node.len());
     let bytes = model.encode_to_vec();
-    let staging = staging_path(path);
-    write_bytes_atomically(&staging, &bytes)?;
+    // The file is checked where it was written, then renamed into place: a kill, a signal or
+    // a failed check leaves nothing (the guard goes on every other path).
+    let werr = |source| WriteError {
+        path: path.to_path_buf(),
+        source,
+    };
+    create_parent_dirs(path)?;
+    let (staging, mut file) = TempPath::create_file_beside(path).map_err(werr)?;
+    file.write_all(&bytes)
+        .and_then(|()| file.sync_all())
+        .map_err(werr)?;
+    drop(file);
     let checked = check_file(
         policy,
         metadata,
-        &staging,
+        staging.path(),
         options.check_observations,
         options.seed,
     )
@@ -96,30 +107,12 @@ pub fn export_policy_with(
             ))
         }
     });
-    let agreement = match checked {
-        Ok(a) => a,
-        Err(reason) => {
-            let _ = std::fs::remove_file(&staging);
-            return Err(ExportError::Verify {
-                path: path.to_path_buf(),
-                reason,
-            });
-        }
-    };
-    if let Err(source) = std::fs::rename(&staging, path) {
-        let _ = std::fs::remove_file(&staging);
-        return Err(WriteError {
-            path: path.to_path_buf(),
-            source,
-        }
-        .into());
-    }
-    // Persist the rename itself.
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        if let Ok(d) = File::open(dir) {
-            let _ = d.sync_all();
-        }
-    }
+    let agreement = checked.map_err(|reason| ExportError::Verify {
+        path: path.to_path_buf(),
+        reason,
+    })?;
+    staging.persist(path).map_err(werr)?;
+    sync_parent_dir(path);
     Ok(ExportReport {
         path: path.to_path_buf(),
         bytes: bytes.len(),
@@ -129,14 +122,4 @@ pub fn export_policy_with(
         engine: agreement.engine,
         native_unavailable: agreement.native_unavailable,
     })
-}
-
-/// `dir/.NAME.<pid>.export.tmp`: beside the destination (so the rename stays on one file
-/// system), hidden, and matched by the repository's `*.tmp` ignore rule.
-fn staging_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "policy.onnx".into());
-    path.with_file_name(format!(".{name}.{}.export.tmp", std::process::id()))
 }

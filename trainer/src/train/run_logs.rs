@@ -12,6 +12,7 @@ use crate::csv_log::{CsvLog, Row};
 use crate::fsio::WriteError;
 use crate::plot::{write_curve, Curve, PlotError};
 use crate::run_dir::{CURVE_PNG, EVAL_CSV, EVAL_GIF, TRAIN_CSV};
+use crate::temp_file::TempPath;
 
 /// Running means of update statistics between two training rows.
 #[derive(Debug, Default, Clone)]
@@ -130,7 +131,7 @@ impl RunLogs {
             .name("gif-writer".into())
             .spawn(move || {
                 // A GIF that cannot be written is not worth stopping training for.
-                if let Err(e) = recording.save(&path) {
+                if let Err(e) = save_gif(&recording, &path) {
                     eprintln!("warning: {e}");
                 }
             })
@@ -143,4 +144,25 @@ impl RunLogs {
             let _ = h.join();
         }
     }
+}
+
+impl Drop for RunLogs {
+    /// A run that ends on an error still lets its GIF finish (or fail and clean up): a
+    /// process that exits under the writer left its temporary in the run directory.
+    fn drop(&mut self) {
+        self.join_gif_writer();
+    }
+}
+
+/// Writes `recording` to `path` through a temporary directory beside it: dmc's writer makes its
+/// own temporary name inside, and the directory goes whole on an error or a signal.
+fn save_gif(recording: &GifRecorder, path: &Path) -> Result<(), String> {
+    let fail = |e: &dyn std::fmt::Display| format!("writing {}: {e}", path.display());
+    let staging = TempPath::create_dir_beside(path).map_err(|e| fail(&e))?;
+    recording
+        .save(&staging.path().join(EVAL_GIF))
+        .map_err(|e| e.to_string())?;
+    staging
+        .persist_inner(Path::new(EVAL_GIF), path)
+        .map_err(|e| fail(&e))
 }
