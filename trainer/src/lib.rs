@@ -8,7 +8,7 @@
 //! [`schedule`] (σ schedules), [`rng`] (serialisable RNG), [`device`] (CPU/CUDA, threads),
 //! [`export`] (ONNX export of the policy), [`compare`] (curves of several runs and a published
 //! reference), [`broker`] (remote actors through Redis), [`fsio`] and [`temp_file`] (atomic writes, temporaries
-//! that never outlive their use).
+//! that never outlive their use), [`run_lock`] (one trainer per run directory).
 
 #![warn(missing_docs)]
 
@@ -33,6 +33,7 @@ pub mod plot;
 pub mod replay;
 pub mod rng;
 pub mod run_dir;
+pub mod run_lock;
 pub mod schedule;
 pub mod temp_file;
 pub mod train;

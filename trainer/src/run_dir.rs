@@ -106,16 +106,25 @@ struct RunInfo<'a> {
 pub fn create(config: &Config) -> Result<PathBuf, WriteError> {
     let base = config.runs_dir.join(&config.task);
     let stem = format!("{}_s{}", utc_stamp(now_unix()), config.seed);
+    let err = |path: &Path, source| WriteError {
+        path: path.to_path_buf(),
+        source,
+    };
+    std::fs::create_dir_all(&base).map_err(|e| err(&base, e))?;
     let mut dir = base.join(&stem);
     let mut n = 2;
-    while dir.exists() {
-        dir = base.join(format!("{stem}-{n}"));
-        n += 1;
+    // create_dir, not a look then a create: two runs started in one second with one seed get
+    // two directories.
+    loop {
+        match std::fs::create_dir(&dir) {
+            Ok(()) => break,
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                dir = base.join(format!("{stem}-{n}"));
+                n += 1;
+            }
+            Err(e) => return Err(err(&dir, e)),
+        }
     }
-    std::fs::create_dir_all(&dir).map_err(|source| WriteError {
-        path: dir.clone(),
-        source,
-    })?;
     write_config(&dir, config)?;
     Ok(dir)
 }

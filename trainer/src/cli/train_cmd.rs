@@ -37,6 +37,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         Some(dir) => {
             let base = run_config(dir)?;
             let config = base.with_overrides(&args.config.sets, &args.config.flags())?;
+            same_run(dir, &base, &config)?;
             if args.config.file.is_some() {
                 anyhow::bail!("--config cannot be combined with --resume: the run's config.toml is used; override keys with --set");
             }
@@ -60,5 +61,25 @@ pub fn run(args: TrainArgs) -> Result<()> {
     }
     let dir = result.context("training failed")?;
     println!("{}", dir.display());
+    Ok(())
+}
+
+/// A resume continues the run's own task and observations: other ones would meet its weights
+/// as a shape error.
+fn same_run(dir: &std::path::Path, run: &Config, resumed: &Config) -> Result<()> {
+    let differs = |what: &str, theirs: String, ours: String| {
+        anyhow::anyhow!(
+            "--resume {}: the run is for {what} {theirs}, not {ours}; drop --{what} (and any \
+             --set {what}=) to continue it, or start a new run (without --resume) for {ours}",
+            dir.display()
+        )
+    };
+    if run.task != resumed.task {
+        return Err(differs("task", run.task.clone(), resumed.task.clone()));
+    }
+    if run.obs != resumed.obs {
+        let name = |o: trainer::config::ObsMode| format!("{o:?}").to_lowercase();
+        return Err(differs("obs", name(run.obs), name(resumed.obs)));
+    }
     Ok(())
 }

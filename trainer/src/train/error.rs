@@ -47,6 +47,9 @@ pub enum TrainError {
     /// A file could not be written.
     #[error(transparent)]
     Write(#[from] WriteError),
+    /// Another trainer is writing the run directory.
+    #[error(transparent)]
+    Locked(#[from] crate::run_lock::LockError),
     /// `--resume` got something that is not a run directory.
     #[error("--resume {path}: {reason}")]
     Resume {

@@ -18,6 +18,7 @@ use crate::env::AgentEnv;
 use crate::replay::{Prefetcher, Replay, REPLAY_FILE};
 use crate::rng::Rng;
 use crate::run_dir::{self, Versions};
+use crate::run_lock::RunLock;
 use crate::schedule::Schedule;
 use crate::train::background_eval::BackgroundEval;
 use crate::train::clock::RunClock;
@@ -44,6 +45,8 @@ pub struct Session {
     metrics: MetricsAcc,
     position: Position,
     last_ckpt_frame: u64,
+    /// Held while the run is written: a second trainer on this directory is refused.
+    _lock: RunLock,
 }
 
 /// Where a run is: what a checkpoint stores besides the weights and the replay.
@@ -125,11 +128,17 @@ impl Session {
         let layout = probe.obs_shape();
         let budget = ReplayBudget::new(&config, layout, probe.action_dim());
 
-        let (dir, restored) = match resume {
-            None => (run_dir::create(&config)?, None),
+        let (dir, lock, restored) = match resume {
+            None => {
+                let dir = run_dir::create(&config)?;
+                let lock = RunLock::acquire(&dir)?;
+                (dir, lock, None)
+            }
             Some(dir) => {
+                // Before anything in it is read or rewritten (its config, its logs).
+                let lock = RunLock::acquire(dir)?;
                 let restored = restore(dir, &config, &mut agent, layout, probe.action_dim())?;
-                (dir.to_path_buf(), Some(restored))
+                (dir.to_path_buf(), lock, Some(restored))
             }
         };
         let resumed = restored.is_some();
@@ -181,6 +190,7 @@ impl Session {
             &Versions::current(),
         )?;
         Ok(Session {
+            _lock: lock,
             logs: RunLogs::open(&dir)?,
             clock: RunClock::start(counters.wall_seconds, frame),
             last_ckpt_frame: frame,
