@@ -12,7 +12,7 @@ use tch::Device;
 
 use super::error::BrokerError;
 use super::keys::{meta, RunKeys, CURRENT_RUN, RUNS};
-use super::link::Link;
+use super::link::{Link, Watch, WAIT_REPORT_EVERY};
 use super::weights::decode_weights;
 use super::wire::{encode_episode, EpisodeInfo, RunShape, PROTOCOL_VERSION};
 use crate::agent::{AgentSpec, Policy};
@@ -25,6 +25,11 @@ use crate::train::TrainError;
 
 /// Seed streams of remote actors start here (local actors use 0..N, evaluation `u64::MAX`).
 pub const REMOTE_SEED_STREAMS: u64 = 1 << 32;
+/// Where run ids come from, for an actor given one the broker does not have.
+const RUN_IDS: &str = "A run id is task/STAMP_sSEED, its run directory's last two parts \
+                       (runs/cartpole_swingup/20250101_120000_s1 is cartpole_swingup/20250101_120000_s1); \
+                       the learner prints it when it starts (`broker URL: run ID`), and without \
+                       --run the actor joins the run started last";
 /// How often the limits are polled while waiting.
 const POLL: Duration = Duration::from_millis(50);
 
@@ -76,8 +81,11 @@ impl Joined {
         options: &ActorOptions,
         log: &mut dyn FnMut(&str),
     ) -> Result<(Joined, Config), TrainError> {
-        let mut link = Link::open(&options.url, options.learner_timeout)?;
+        // Its waits for an unreachable broker print as they happen (a signal ends the
+        // process: `trainer actor` has nothing to save).
+        let mut link = Link::open_watched(&options.url, options.learner_timeout, Watch::stderr())?;
         let started = Instant::now();
+        let mut reported: Option<Instant> = None;
         let run = loop {
             let (current, runs): (Option<String>, Vec<String>) = link
                 .call("looking up runs", |c| {
@@ -87,7 +95,7 @@ impl Joined {
                 (Some(want), _) if runs.contains(want) => break want.clone(),
                 (Some(want), _) if !runs.is_empty() => {
                     return Err(BrokerError::NoRun(format!(
-                        "no run {want:?} on the broker {}; its runs: {}",
+                        "run id {want:?} was not found on the broker {}; its runs: {}. {RUN_IDS}",
                         link.url(),
                         runs.join(", ")
                     ))
@@ -106,21 +114,44 @@ impl Joined {
                 }
                 _ => {}
             }
-            if started.elapsed() >= options.learner_timeout {
-                return Err(BrokerError::NoRun(format!(
-                    "no run with a live learner on the broker {} within {:.0} s; start the \
-                     learner with `trainer train --broker URL ...` first (or join a resuming \
-                     run with --run ID)",
+            let waited = started.elapsed();
+            if waited >= options.learner_timeout {
+                let message = match &options.run {
+                    Some(want) => format!(
+                        "run id {want:?} was not found on the broker {} within {:.0} s (it has \
+                         no runs); {RUN_IDS}",
+                        link.url(),
+                        waited.as_secs_f64()
+                    ),
+                    None => format!(
+                        "no run with a live learner on the broker {} within {:.0} s; start the \
+                         learner with `trainer train --broker URL ...` first (or join a \
+                         resuming run with --run ID)",
+                        link.url(),
+                        waited.as_secs_f64()
+                    ),
+                };
+                return Err(BrokerError::NoRun(message).into());
+            }
+            let what = match &options.run {
+                Some(want) => format!("run {want:?}"),
+                None => "a learner to publish a run".into(),
+            };
+            match reported {
+                None => log(&format!(
+                    "waiting for {what} on {} (for up to {:.0} s, --learner-timeout)",
                     link.url(),
                     options.learner_timeout.as_secs_f64()
-                ))
-                .into());
+                )),
+                Some(t) if t.elapsed() >= WAIT_REPORT_EVERY => log(&format!(
+                    "still waiting for {what} on {} after {:.0} s",
+                    link.url(),
+                    waited.as_secs_f64()
+                )),
+                Some(_) => {}
             }
-            if started.elapsed() < POLL * 2 {
-                log(&format!(
-                    "waiting for a learner to publish a run on {}",
-                    link.url()
-                ));
+            if reported.is_none_or(|t| t.elapsed() >= WAIT_REPORT_EVERY) {
+                reported = Some(Instant::now());
             }
             std::thread::sleep(POLL * 4);
         };
@@ -157,8 +188,9 @@ impl Joined {
     }
 
     /// Waits until the learner lets actors start an episode, or the run is over.
-    fn gate(&mut self) -> Result<Gate, TrainError> {
+    fn gate(&mut self, log: &mut dyn FnMut(&str)) -> Result<Gate, TrainError> {
         let mut gone_since: Option<Instant> = None;
+        let mut reported: Option<Instant> = None;
         loop {
             let keys = self.keys.clone();
             type Reply = (
@@ -185,6 +217,7 @@ impl Joined {
             }
             if alive {
                 gone_since = None;
+                reported = None;
                 if let (Some(steps), Some(allowed)) = (steps, allowed) {
                     // Episodes sent but not yet taken in count against the bound too.
                     let in_stream = sent.unwrap_or(0).saturating_sub(remote.unwrap_or(0));
@@ -194,6 +227,16 @@ impl Joined {
                 }
             } else {
                 let since = *gone_since.get_or_insert_with(Instant::now);
+                if reported.is_none_or(|t| t.elapsed() >= WAIT_REPORT_EVERY) {
+                    log(&format!(
+                        "waiting for the learner of run {} (not seen for {:.0} s; giving up \
+                         after {:.0} s, --learner-timeout)",
+                        self.run,
+                        since.elapsed().as_secs_f64(),
+                        self.timeout.as_secs_f64()
+                    ));
+                    reported = Some(Instant::now());
+                }
                 if since.elapsed() >= self.timeout {
                     return Err(BrokerError::LearnerGone {
                         run: self.run.clone(),
@@ -304,7 +347,7 @@ pub fn run_actor(
         for note in joined.link.take_notes() {
             log(&note);
         }
-        let received = match joined.gate()? {
+        let received = match joined.gate(log)? {
             Gate::Go(steps) => steps,
             Gate::Finished => {
                 log(&format!(

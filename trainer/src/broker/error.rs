@@ -27,6 +27,32 @@ pub enum BrokerError {
         /// The last connection error.
         reason: String,
     },
+    /// Something answers at the address, but not as a Redis server (an HTTP server, say).
+    #[error(
+        "the broker {url}: {addr} answers, but it is not a Redis server ({reason}); give the \
+         address and port of redis-server (its default port is 6379)"
+    )]
+    NotRedis {
+        /// The URL, password hidden.
+        url: String,
+        /// host:port.
+        addr: String,
+        /// The client's parse error.
+        reason: String,
+    },
+    /// A wait for an unreachable broker was ended by a stop request (Ctrl-C, SIGTERM).
+    #[error(
+        "stopped while waiting for the broker {url} ({what}, unreachable for {:.0} s)",
+        waited.as_secs_f64()
+    )]
+    Interrupted {
+        /// The URL, password hidden.
+        url: String,
+        /// What was being done.
+        what: &'static str,
+        /// How long it had waited.
+        waited: Duration,
+    },
     /// The server refused the credentials.
     #[error("the broker {url} refused the login ({reason}); give its password in the URL: redis://:PASSWORD@HOST:PORT")]
     Auth {

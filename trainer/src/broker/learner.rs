@@ -13,11 +13,12 @@ use serde::{Deserialize, Serialize};
 
 use super::error::BrokerError;
 use super::keys::{meta, RunKeys, CURRENT_RUN, RUNS};
-use super::link::{redact, Link};
+use super::link::{redact, Link, Watch};
 use super::weights::encode_weights;
 use super::wire::{decode_episode, EpisodeInfo, RunShape, PROTOCOL_VERSION};
 use crate::agent::HostWeights;
 use crate::replay::Episode;
+use crate::train::StopRequest;
 
 /// How long the learner's heartbeat key lives without renewal; actors treat its absence as
 /// "learner not running".
@@ -80,19 +81,25 @@ pub struct LearnerBroker {
 /// evaluation or update (pixel evaluations take minutes on a small CPU) never makes the actors
 /// think the learner is gone. It stops when dropped.
 struct Pulse {
-    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    stop: StopRequest,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
 impl Pulse {
     fn start(url: &str, key: String) -> Result<Pulse, BrokerError> {
-        let mut link = Link::open(url, LEARNER_RETRY)?;
-        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-        let flag = std::sync::Arc::clone(&stop);
+        let stop = StopRequest::new();
+        // Its stop ends a wait for the broker too, so dropping it never waits out the retry
+        // window; its waits are reported by the learner's own link.
+        let watch = Watch {
+            stop: Some(stop.clone()),
+            say: None,
+        };
+        let mut link = Link::open_watched(url, LEARNER_RETRY, watch)?;
+        let flag = stop.clone();
         let thread = std::thread::Builder::new()
             .name("broker-heartbeat".into())
             .spawn(move || {
-                while !flag.load(std::sync::atomic::Ordering::Relaxed) {
+                while !flag.is_requested() {
                     // A broker that stays away is reported by the learner's own calls.
                     let _ = link.call("renewing the heartbeat", |c| {
                         redis::cmd("SET")
@@ -102,6 +109,7 @@ impl Pulse {
                             .arg(ALIVE_MS)
                             .query::<()>(c)
                     });
+                    let _ = link.take_notes();
                     std::thread::sleep(HEARTBEAT / 4);
                 }
             })
@@ -119,7 +127,7 @@ impl Pulse {
 
 impl Drop for Pulse {
     fn drop(&mut self) {
-        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        self.stop.request();
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }
@@ -135,7 +143,19 @@ impl LearnerBroker {
         config_toml: String,
         cursor: Option<BrokerCursor>,
     ) -> Result<Self, BrokerError> {
-        let link = Link::open(url, LEARNER_RETRY)?;
+        Self::open_watched(url, shape, config_toml, cursor, Watch::default())
+    }
+
+    /// [`LearnerBroker::open`] with `watch` hearing about (and able to end) every wait for the
+    /// broker, from this first connection on.
+    pub fn open_watched(
+        url: &str,
+        shape: RunShape,
+        config_toml: String,
+        cursor: Option<BrokerCursor>,
+        watch: Watch,
+    ) -> Result<Self, BrokerError> {
+        let link = Link::open_watched(url, LEARNER_RETRY, watch)?;
         let pulse = Pulse::start(url, RunKeys::new(&shape.run).alive())?;
         let cursor = cursor.unwrap_or_else(|| BrokerCursor {
             run: shape.run.clone(),
@@ -374,9 +394,7 @@ impl LearnerBroker {
 
     /// Marks the run finished: actors exit.
     pub fn finish(&mut self) -> Result<(), BrokerError> {
-        self.pulse
-            .stop
-            .store(true, std::sync::atomic::Ordering::Relaxed);
+        self.pulse.stop.request();
         let key = self.keys.meta();
         self.link.call("marking the run finished", |c| {
             redis::cmd("HSET")

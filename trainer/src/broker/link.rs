@@ -1,12 +1,63 @@
 //! One connection to the broker that survives the server going away: every command runs
 //! through [`Link::call`], which reconnects with exponential backoff (0.1 s doubling to 2 s)
-//! for up to the link's retry window and only then reports the broker unreachable.
+//! for up to the link's retry window and only then reports the broker unreachable. A watched
+//! link ([`Watch`]) says what it waits for when the wait begins and every 10 s after, and ends
+//! the wait when its stop request is made (Ctrl-C, SIGTERM).
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use redis::{Client, Connection, RedisError, RedisResult};
 
 use super::error::BrokerError;
+use crate::train::StopRequest;
+
+/// How often a wait says it is still waiting.
+pub const WAIT_REPORT_EVERY: Duration = Duration::from_secs(10);
+/// How often a wait looks at its stop request.
+const STOP_POLL: Duration = Duration::from_millis(50);
+
+/// Where a watched link's lines go (any thread).
+pub type Say = Arc<dyn Fn(&str) + Send + Sync>;
+
+/// Who hears about a link's waits, and what ends them.
+#[derive(Clone, Default)]
+pub struct Watch {
+    /// Ends a wait for the broker early ([`BrokerError::Interrupted`]).
+    pub stop: Option<StopRequest>,
+    /// Receives "waiting for …" lines as they happen (without it they are kept for
+    /// [`Link::take_notes`]).
+    pub say: Option<Say>,
+}
+
+impl Watch {
+    /// A watch that prints its lines on stderr and has no stop request.
+    pub fn stderr() -> Watch {
+        Watch {
+            stop: None,
+            say: Some(Arc::new(|line: &str| eprintln!("{line}"))),
+        }
+    }
+
+    fn stopped(&self) -> bool {
+        self.stop.as_ref().is_some_and(StopRequest::is_requested)
+    }
+
+    /// Sleeps `d`, or less when the stop request is made meanwhile; returns whether it was.
+    pub fn sleep(&self, d: Duration) -> bool {
+        let until = Instant::now() + d;
+        loop {
+            if self.stopped() {
+                return true;
+            }
+            let now = Instant::now();
+            if now >= until {
+                return false;
+            }
+            std::thread::sleep(STOP_POLL.min(until - now));
+        }
+    }
+}
 
 const FIRST_BACKOFF: Duration = Duration::from_millis(100);
 const MAX_BACKOFF: Duration = Duration::from_secs(2);
@@ -40,6 +91,12 @@ pub struct Link {
     retry_for: Duration,
     notes: Vec<String>,
     down_since: Option<Instant>,
+    /// When the wait in progress last said so.
+    last_report: Option<Instant>,
+    /// A command has succeeded on this link (a parse error before that means the address is
+    /// not a Redis server's).
+    answered: bool,
+    watch: Watch,
 }
 
 fn is_connection_error(e: &RedisError) -> bool {
@@ -57,6 +114,12 @@ fn is_auth_error(e: &RedisError) -> bool {
 impl Link {
     /// Parses `url` and connects, retrying for `retry_for` if the server is not up yet.
     pub fn open(url: &str, retry_for: Duration) -> Result<Link, BrokerError> {
+        Self::open_watched(url, retry_for, Watch::default())
+    }
+
+    /// [`Link::open`] with `watch` hearing about every wait (this one included) and able to
+    /// end it.
+    pub fn open_watched(url: &str, retry_for: Duration, watch: Watch) -> Result<Link, BrokerError> {
         let shown = redact(url);
         let client = Client::open(url).map_err(|e| BrokerError::Url {
             url: shown.clone(),
@@ -69,8 +132,11 @@ impl Link {
             retry_for,
             notes: Vec::new(),
             down_since: None,
+            last_report: None,
+            answered: false,
+            watch,
         };
-        link.call("PING", |c| redis::cmd("PING").query::<String>(c))?;
+        link.call("connecting", |c| redis::cmd("PING").query::<String>(c))?;
         Ok(link)
     }
 
@@ -109,8 +175,10 @@ impl Link {
             let result = self.connect().and_then(&mut f);
             match result {
                 Ok(v) => {
+                    self.answered = true;
+                    self.last_report = None;
                     if let Some(since) = self.down_since.take() {
-                        self.notes.push(format!(
+                        self.note(format!(
                             "broker {}: reconnected after {:.1} s",
                             self.url,
                             since.elapsed().as_secs_f64()
@@ -124,26 +192,61 @@ impl Link {
                         reason: e.to_string(),
                     })
                 }
+                Err(e) if !self.answered && e.kind() == redis::ErrorKind::Parse => {
+                    return Err(BrokerError::NotRedis {
+                        url: self.url.clone(),
+                        addr: self.client.get_connection_info().addr().to_string(),
+                        reason: e.to_string(),
+                    })
+                }
                 Err(e) if is_connection_error(&e) => {
                     self.con = None;
-                    let first = self.down_since.is_none();
                     let since = *self.down_since.get_or_insert_with(Instant::now);
-                    if first {
-                        self.notes.push(format!(
-                            "broker {}: {e}; reconnecting for up to {:.0} s",
-                            self.url,
-                            self.retry_for.as_secs_f64()
-                        ));
+                    let waited = since.elapsed();
+                    match self.last_report {
+                        None => {
+                            self.note(format!(
+                                "broker {}: {e}; waiting for it (retrying for up to {:.0} s{})",
+                                self.url,
+                                self.retry_for.as_secs_f64(),
+                                if self.watch.stop.is_some() {
+                                    "; Ctrl-C or SIGTERM stops"
+                                } else {
+                                    ""
+                                }
+                            ));
+                            self.last_report = Some(Instant::now());
+                        }
+                        Some(t) if t.elapsed() >= WAIT_REPORT_EVERY => {
+                            self.note(format!(
+                                "broker {}: still unreachable after {:.0} s ({e}); retrying for \
+                                 up to {:.0} s",
+                                self.url,
+                                waited.as_secs_f64(),
+                                self.retry_for.as_secs_f64()
+                            ));
+                            self.last_report = Some(Instant::now());
+                        }
+                        Some(_) => {}
                     }
-                    if since.elapsed() >= self.retry_for {
+                    if waited >= self.retry_for {
                         self.down_since = None;
+                        self.last_report = None;
                         return Err(BrokerError::Unreachable {
                             url: self.url.clone(),
-                            waited: since.elapsed(),
+                            waited,
                             reason: e.to_string(),
                         });
                     }
-                    std::thread::sleep(backoff);
+                    if self.watch.sleep(backoff) {
+                        self.down_since = None;
+                        self.last_report = None;
+                        return Err(BrokerError::Interrupted {
+                            url: self.url.clone(),
+                            what,
+                            waited: since.elapsed(),
+                        });
+                    }
                     backoff = (backoff * 2).min(MAX_BACKOFF);
                 }
                 Err(e) => {
@@ -154,6 +257,13 @@ impl Link {
                     })
                 }
             }
+        }
+    }
+
+    fn note(&mut self, line: String) {
+        match &self.watch.say {
+            Some(say) => say(&line),
+            None => self.notes.push(line),
         }
     }
 }

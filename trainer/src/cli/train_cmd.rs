@@ -54,7 +54,9 @@ pub fn run(args: TrainArgs) -> Result<()> {
         stop,
     };
     let result = train(&options);
-    if let Err(e @ TrainError::Stopped { dir, .. }) = &result {
+    if let Err(e @ (TrainError::Stopped { dir, .. } | TrainError::StoppedWaiting { dir, .. })) =
+        &result
+    {
         eprintln!("{e}");
         println!("{}", dir.display());
         std::process::exit(stop_signals::exit_status().unwrap_or(1));

@@ -26,7 +26,8 @@ use std::time::{Duration, Instant};
 use tch::Device;
 
 use crate::agent::{AgentSpec, HostWeights, Policy};
-use crate::broker::{LearnerBroker, RunShape};
+use crate::broker::link::Watch;
+use crate::broker::{BrokerError, LearnerBroker, RunShape};
 use crate::config::Config;
 use crate::env::make_actor_env;
 use crate::replay::{Episode, Replay};
@@ -204,7 +205,7 @@ fn broker_run_id(s: &Session) -> String {
     format!("{}/{}", name(s.dir().parent()), name(Some(s.dir())))
 }
 
-fn open_remote(s: &mut Session, url: &str) -> Result<Remote, TrainError> {
+fn open_remote(s: &mut Session, url: &str, stop: &StopRequest) -> Result<Remote, TrainError> {
     let shape = RunShape {
         run: s
             .broker_cursor()
@@ -214,7 +215,18 @@ fn open_remote(s: &mut Session, url: &str) -> Result<Remote, TrainError> {
         layout: s.layout(),
         action_dim: s.agent().spec().action_dim as usize,
     };
-    let broker = LearnerBroker::open(url, shape, s.config().to_toml(), s.broker_cursor().cloned())?;
+    // Every wait for the broker says so as it happens, and a stop request ends it.
+    let watch = Watch {
+        stop: Some(stop.clone()),
+        say: Some(s.progress().notes()),
+    };
+    let broker = LearnerBroker::open_watched(
+        url,
+        shape,
+        s.config().to_toml(),
+        s.broker_cursor().cloned(),
+        watch,
+    )?;
     s.progress().note(&format!(
         "broker {}: run {} — on other machines, `trainer actor --broker {}` joins it",
         broker.url(),
@@ -340,10 +352,18 @@ pub fn run(
     }
     drop(tx);
     let mut remote = match broker_url {
-        Some(url) => match open_remote(s, url) {
+        Some(url) => match open_remote(s, url, stop) {
             Ok(r) => Some(r),
             Err(e) => {
                 shared.stop.store(true, Ordering::Relaxed);
+                if let TrainError::Broker(BrokerError::Interrupted { .. }) = e {
+                    // Before the loop: nothing new to checkpoint; a resumed run keeps its own.
+                    return Err(TrainError::StoppedWaiting {
+                        message: e.to_string(),
+                        dir: s.dir().to_path_buf(),
+                        checkpointed: s.dir().join(crate::checkpoint::CHECKPOINT_FILE).exists(),
+                    });
+                }
                 return Err(e);
             }
         },
@@ -436,6 +456,11 @@ pub fn run(
         .into_iter()
         .filter_map(|h| h.join().ok().flatten())
         .collect();
+    // A stop request that ended a wait for the broker is a stop like any other.
+    let result = match result {
+        Err(TrainError::Broker(BrokerError::Interrupted { .. })) => Ok(true),
+        other => other,
+    };
     if let Err(TrainError::Broker(e)) = result {
         // The broker stayed unreachable: keep what was learnt, as for a failed actor.
         s.set_steps(shared.steps.load(Ordering::Relaxed));
@@ -548,7 +573,12 @@ fn stop_here(
     s.checkpoint()?;
     let broker = remote.is_some();
     if let (Some(r), Some(cursor)) = (remote, s.broker_cursor()) {
-        r.broker.trim_to(cursor)?;
+        // The broker may be what the stop ended a wait for: the checkpoint is what matters,
+        // and a resumed learner trims the stream itself.
+        if let Err(e) = r.broker.trim_to(cursor) {
+            s.progress()
+                .note(&format!("note: the broker's stream was not trimmed: {e}"));
+        }
     }
     s.join_gif_writer();
     s.progress().finish();

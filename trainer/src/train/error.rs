@@ -143,6 +143,16 @@ pub enum TrainError {
         /// The run took episodes from a broker (the resume needs `--broker` again).
         broker: bool,
     },
+    /// A stop request ended a wait for the broker before training began.
+    #[error("{message}\n{}", stopped_waiting_hint(dir, *checkpointed))]
+    StoppedWaiting {
+        /// What was waited for.
+        message: String,
+        /// The run directory.
+        dir: PathBuf,
+        /// The run has a checkpoint (a resumed one): it is kept as it was.
+        checkpointed: bool,
+    },
     /// An actor thread failed.
     #[error("actor {actor}: {message}")]
     Actor {
@@ -151,4 +161,20 @@ pub enum TrainError {
         /// Its error.
         message: String,
     },
+}
+
+fn stopped_waiting_hint(dir: &std::path::Path, checkpointed: bool) -> String {
+    if checkpointed {
+        format!(
+            "Nothing was trained in this session and the run's checkpoint is as it was; once the \
+             broker is up, continue with `trainer train --resume {} --broker URL`",
+            dir.display()
+        )
+    } else {
+        format!(
+            "Nothing was trained yet, so the new run {} has no checkpoint to resume (remove it); \
+             once the broker is up, start the run again",
+            dir.display()
+        )
+    }
 }

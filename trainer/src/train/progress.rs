@@ -83,6 +83,18 @@ impl Progress {
         }
     }
 
+    /// [`Progress::note`] for another thread (the broker link reports its waits through it).
+    pub fn notes(&self) -> crate::broker::link::Say {
+        let bar = self.bar.clone();
+        std::sync::Arc::new(move |line: &str| {
+            if bar.is_hidden() {
+                eprintln!("{line}");
+            } else {
+                bar.println(line);
+            }
+        })
+    }
+
     /// Ends the bar.
     pub fn finish(&self) {
         self.bar.finish();
