@@ -270,6 +270,37 @@ pub fn probe(
         .filter(|f| !target.skip.iter().any(|(s, _)| s == *f))
         .flat_map(|flag| values.iter().map(|v| with_flag(&target.base, flag, v)))
         .collect();
+    Ok(run_cases(target, &jobs, limits, workers))
+}
+
+/// `base` with `--set KEY=VALUE` added for every key and value: the probe of a configuration
+/// whose values are set by one repeated flag (`trainer --set`), which `--help` cannot list.
+pub fn set_cases(
+    base: &[String],
+    set_flag: &str,
+    keys: &[String],
+    values: &[String],
+) -> Vec<Vec<String>> {
+    keys.iter()
+        .flat_map(|k| {
+            values.iter().map(move |v| {
+                let mut args = base.to_vec();
+                args.push(set_flag.to_string());
+                args.push(format!("{k}={v}"));
+                args
+            })
+        })
+        .collect()
+}
+
+/// Runs each argument list of `jobs` (after `target`'s subcommand) on `workers` threads,
+/// returning the cases in `jobs`' order.
+pub fn run_cases(
+    target: &CliTarget,
+    jobs: &[Vec<String>],
+    limits: CaseLimits,
+    workers: usize,
+) -> Vec<Case> {
     let next = std::sync::atomic::AtomicUsize::new(0);
     let mut cases: Vec<(usize, Case)> = std::thread::scope(|s| {
         let handles: Vec<_> = (0..workers.max(1))
@@ -291,7 +322,7 @@ pub fn probe(
             .collect()
     });
     cases.sort_by_key(|(i, _)| *i);
-    Ok(cases.into_iter().map(|(_, c)| c).collect())
+    cases.into_iter().map(|(_, c)| c).collect()
 }
 
 /// A one-line-per-case summary of the broken cases (empty when none).

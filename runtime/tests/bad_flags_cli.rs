@@ -146,3 +146,23 @@ fn output_paths_that_cannot_be_files_are_refused_before_the_run() {
         "refused only after the run"
     );
 }
+
+#[test]
+fn a_channels_last_pixel_policy_is_named_as_such_by_run() {
+    // jax2onnx writes Flax's NHWC images as they are: `runtime run` renders channels first.
+    let model = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/jax/jax2onnx_dynamic_pixels_u8.onnx");
+    let out = runtime(&[
+        "run",
+        "--model",
+        model.to_str().unwrap(),
+        "--task",
+        "walker_walk",
+    ]);
+    refused(&out, "channels last", "run of an NHWC policy");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("3 stacked 84×84 RGB frames"),
+        "the note reads the layout: {err}"
+    );
+}

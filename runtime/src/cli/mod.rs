@@ -36,6 +36,14 @@ pub struct ModelArgs {
     pub dense_weights: DenseWeightsArg,
 }
 
+/// Whether a pixel input `[N, A, B, C]` reads as channels last (`[N, H, W, 3·k]`, as JAX/Flax
+/// and TensorFlow export images) rather than channels first (`[N, 3·k, H, W]`).
+pub fn channels_last(shape: &[usize]) -> bool {
+    // Square frames: [N, S, S, 3·k] with 3·k ≠ S (a channels-first [N, 3·k, S, S] has
+    // shape[1] ≠ shape[2]).
+    shape.len() == 4 && shape[1] == shape[2] && shape[3].is_multiple_of(3) && shape[2] != shape[3]
+}
+
 /// `--dense-weights`.
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
 pub enum DenseWeightsArg {
@@ -126,6 +134,13 @@ impl ModelArgs {
             format!("from the rank-{} input; --obs-kind sets it", shape.len())
         };
         let observations = match info.obs_kind {
+            ObsKind::Pixels if channels_last(shape) => format!(
+                "pixel observations ({kind_from}), channels last: {} stacked {}×{} RGB frames (the input's last dimension of {} / 3; `runtime run` renders channels first, [3·k, H, W], and cannot drive this file: feed it through the Rust API or the C ABI)",
+                shape[3] / 3,
+                shape[1],
+                shape[2],
+                shape[3]
+            ),
             ObsKind::Pixels if shape.len() == 4 && shape[1].is_multiple_of(3) => format!(
                 "pixel observations ({kind_from}): {} stacked {}×{} RGB frames (the input's {} channels / 3)",
                 shape[1] / 3,

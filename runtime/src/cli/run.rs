@@ -205,7 +205,12 @@ pub fn run(args: Args) -> Result<()> {
     let mut plant = match info.obs_kind {
         ObsKind::Pixels => {
             let shape = &info.input_shape;
-            if shape.len() != 4 || shape[1] % 3 != 0 || shape[2] != shape[3] {
+            if super::channels_last(shape) {
+                bail!(
+                    "pixel policy input {shape:?} is channels last ([1, H, W, 3·stack], as JAX/Flax and TensorFlow export images); `runtime run` renders channels first ([1, 3·stack, H, W]): export the policy with channels-first input, or feed it through the Rust API or the C ABI in its own layout"
+                );
+            }
+            if shape.len() != 4 || !shape[1].is_multiple_of(3) || shape[2] != shape[3] {
                 bail!("pixel policy input {:?} is not [1, 3·stack, S, S]", shape);
             }
             let opts = PixelOptions {

@@ -21,12 +21,12 @@ pub struct BenchArgs {
     /// envs; cartpole_swingup, walker_walk, cheetah_run, reacher_easy for rendering).
     #[arg(long)]
     tasks: Option<String>,
-    /// Seconds per timed chunk.
-    #[arg(long, default_value_t = 0.4)]
+    /// Seconds per timed chunk (more than 0, at most 3600).
+    #[arg(long, default_value_t = 0.4, value_parser = chunk_seconds)]
     seconds: f64,
-    /// Timed chunks per figure (the median is reported).
-    #[arg(long, default_value_t = 5)]
-    chunks: usize,
+    /// Timed chunks per figure (the median is reported; 1 to 1000).
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u16).range(1..=1000))]
+    chunks: u16,
     /// Workers for the vectorised pixel env (default: the number of cores).
     #[arg(long)]
     workers: Option<usize>,
@@ -45,6 +45,19 @@ pub struct BenchArgs {
     xml_dir: Option<PathBuf>,
 }
 
+/// The most seconds one timed chunk may take: an hour is already far beyond what a median needs.
+const MAX_CHUNK_SECONDS: f64 = 3600.0;
+
+/// `--seconds`: a finite number of seconds in (0, [`MAX_CHUNK_SECONDS`]].
+fn chunk_seconds(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v > 0.0 && v <= MAX_CHUNK_SECONDS => Ok(v),
+        _ => Err(format!(
+            "`{s}` is not a number of seconds above 0 and at most {MAX_CHUNK_SECONDS}"
+        )),
+    }
+}
+
 const RENDER_TASKS: &[&str] = &[
     "cartpole_swingup",
     "walker_walk",
@@ -54,9 +67,9 @@ const RENDER_TASKS: &[&str] = &[
 
 /// Runs `op` repeatedly in `chunks` chunks of about `seconds` each and returns the
 /// median rate in operations per second. `op` returns how many operations it did.
-fn rate(seconds: f64, chunks: usize, mut op: impl FnMut() -> Result<u64>) -> Result<f64> {
+fn rate(seconds: f64, chunks: u16, mut op: impl FnMut() -> Result<u64>) -> Result<f64> {
     op()?; // warm-up
-    let mut rates = Vec::with_capacity(chunks);
+    let mut rates = Vec::with_capacity(usize::from(chunks));
     for _ in 0..chunks.max(1) {
         let start = Instant::now();
         let mut n = 0u64;
