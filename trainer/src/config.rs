@@ -174,6 +174,9 @@ impl Difficulty {
     }
 }
 
+/// The largest |v_min|, |v_max| and |r_max|.
+pub const MAX_SUPPORT: f64 = 1e12;
+
 /// Every setting of a training run. Field names are the TOML keys and the `--set` keys.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -607,6 +610,12 @@ impl Config {
         if self.num_atoms < 2 {
             return bad("num_atoms", "must be at least 2");
         }
+        if !(self.r_max.is_finite() && self.r_max.abs() <= MAX_SUPPORT) {
+            return bad(
+                "r_max",
+                &format!("must be a number within ±{MAX_SUPPORT:e}"),
+            );
+        }
         let v_max = self.v_max();
         if !(v_max.is_finite() && self.v_min.is_finite() && v_max > self.v_min) {
             return bad("v_max", "must be finite and greater than v_min");
@@ -636,6 +645,42 @@ impl Config {
                 "eval_every_frames",
                 "eval_every_frames and checkpoint_every_frames must be at least 1",
             );
+        }
+        // Sizes that allocate (networks, batches, the replay, threads) are bounded here, so a
+        // typo is a config error naming the key rather than an allocation abort in libtorch.
+        // The limits are far beyond any DrQ-v2 setting (batch 256, hidden 1024, 51 atoms, a
+        // 1 M replay).
+        let sizes = [
+            ("action_repeat", self.action_repeat, 1_000),
+            ("frame_stack", self.frame_stack, 64),
+            ("nstep", self.nstep, 1_000),
+            ("batch_size", self.batch_size, 65_536),
+            ("feature_dim", self.feature_dim, 65_536),
+            ("hidden_dim", self.hidden_dim, 65_536),
+            ("num_atoms", self.num_atoms, 100_000),
+            ("replay_capacity", self.replay_capacity, 1_000_000_000),
+            ("prefetch_batches", self.prefetch_batches, 64),
+            ("actors", self.actors, 1_024),
+            ("threads", self.threads, 1_024),
+            ("eval_episodes", self.eval_episodes, 100_000),
+        ];
+        for (key, value, max) in sizes {
+            if value > max {
+                return bad(
+                    key,
+                    &format!("{value} is more than the {max} this build allows"),
+                );
+            }
+        }
+        // The critic's support is computed in f32: its bounds must be well inside f32's range.
+        if self.v_min.abs() > MAX_SUPPORT || v_max.abs() > MAX_SUPPORT {
+            return bad(
+                "v_max",
+                &format!("v_min and v_max must lie within ±{MAX_SUPPORT:e} (the support is f32)"),
+            );
+        }
+        if self.lr > 1.0 || self.stddev_clip > 1e3 {
+            return bad("lr", "lr must be at most 1 and stddev_clip at most 1000");
         }
         Ok(())
     }
@@ -689,6 +734,23 @@ mod tests {
         assert_eq!(c.replay_capacity, 1_000_000);
         assert!((c.v_max() - 200.0).abs() < 1e-9);
         assert_eq!(c.num_atoms, 51);
+    }
+
+    #[test]
+    fn sizes_and_support_bounds_beyond_the_limits_are_refused_naming_the_key() {
+        for (set, key) in [
+            ("batch_size=100000", "batch_size"),
+            ("hidden_dim=1000000", "hidden_dim"),
+            ("replay_capacity=9223372036854775807", "replay_capacity"),
+            ("threads=5000", "threads"),
+            ("v_max=1e300", "v_max"),
+            ("v_min=-1e300", "v_max"),
+            ("r_max=1e300", "r_max"),
+        ] {
+            let e = resolve(&[set]).unwrap_err().to_string();
+            assert!(e.contains(key), "{set}: {e}");
+        }
+        assert!(resolve(&["batch_size=65536", "hidden_dim=4096"]).is_ok());
     }
 
     #[test]

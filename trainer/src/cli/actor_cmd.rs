@@ -21,7 +21,7 @@ pub struct ActorArgs {
     #[arg(long, default_value = "120", value_name = "SECONDS", value_parser = seconds, allow_negative_numbers = true)]
     learner_timeout: Seconds,
     /// libtorch threads for the policy.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = super::bounded::count(1, super::bounded::MAX_THREADS))]
     threads: usize,
     /// Seconds between looks for newer weights within an episode (also fetched between
     /// episodes). Each fetch moves the whole policy: ≈ 12 MB for the default pixel agent.

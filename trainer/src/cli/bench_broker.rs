@@ -35,10 +35,10 @@ pub struct BenchBrokerArgs {
     #[arg(long, default_value = "pixels,state")]
     obs: String,
     /// Distinct episodes recorded per mode (each is sent `--repeat` times).
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 4, value_parser = super::bounded::count(1, 10_000))]
     episodes: usize,
     /// Sends of each recorded episode through the broker.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = super::bounded::count(1, 1_000_000))]
     repeat: usize,
 }
 

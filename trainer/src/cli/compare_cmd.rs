@@ -72,7 +72,12 @@ pub fn run(args: CompareArgs) -> Result<()> {
         );
     }
     let frames = if args.at.is_empty() {
-        (1..=max_frame / 20_000).map(|k| k * 20_000).collect()
+        // Every 20k frames where some curve has data (a --max-frame beyond them only widens
+        // the plot).
+        let data_last = groups.iter().map(Group::last_frame).max().unwrap_or(0);
+        (1..=max_frame.min(data_last) / 20_000)
+            .map(|k| k * 20_000)
+            .collect()
     } else {
         args.at.clone()
     };

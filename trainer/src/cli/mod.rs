@@ -3,6 +3,7 @@
 pub mod actor_cmd;
 pub mod bench_broker;
 pub mod bench_update;
+pub mod bounded;
 pub mod compare_cmd;
 pub mod config_args;
 pub mod export_cmd;

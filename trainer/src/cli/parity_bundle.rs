@@ -33,13 +33,13 @@ pub struct ParityBundleArgs {
     #[arg(long, default_value = "cartpole_swingup")]
     task: String,
     /// Episodes collected into the replay.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = super::bounded::count(1, 1_000))]
     episodes: usize,
     /// Updates to record.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = super::bounded::count(1, 10_000))]
     updates: usize,
     /// Batch size.
-    #[arg(long, default_value_t = 256)]
+    #[arg(long, default_value_t = 256, value_parser = super::bounded::count(1, 4_096))]
     batch: usize,
     /// Compute variant (as bench-update names them); default: what `train` uses on this CPU.
     #[arg(long)]
@@ -48,7 +48,7 @@ pub struct ParityBundleArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// libtorch intra-op threads (0: libtorch's default).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = super::bounded::threads())]
     threads: usize,
     /// Where the bundle is written (a few hundred MB: 32 MB of pixels per update at batch 256).
     #[arg(long, default_value = "parity_bundle.npz")]
@@ -146,11 +146,12 @@ pub fn run(args: ParityBundleArgs) -> Result<()> {
         ..Default::default()
     };
     let config = Config::resolve(&layers)?;
+    // The variant's name before the episodes are collected.
+    let variant = args.variant.as_deref().map(parse_variant).transpose()?;
     device::set_threads(args.threads);
     let (replay, layout, action_dim) = collect(&config, args.episodes, args.seed)?;
     let mut spec = AgentSpec::from_config(&config, layout, action_dim);
-    if let Some(v) = &args.variant {
-        let v = parse_variant(v)?;
+    if let Some(v) = variant {
         spec.precision = v.precision;
         spec.channels_last = v.channels_last;
         spec.mlp_precision = v.mlp_precision;

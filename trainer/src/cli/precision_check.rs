@@ -40,16 +40,16 @@ pub struct PrecisionArgs {
     #[arg(long, default_value = "cartpole_swingup")]
     task: String,
     /// Episodes of uniformly random actions collected into the replay.
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 8, value_parser = super::bounded::count(1, 10_000))]
     episodes: usize,
     /// Updates of each learner.
-    #[arg(long, default_value_t = 400)]
+    #[arg(long, default_value_t = 400, value_parser = super::bounded::count(1, 1_000_000))]
     updates: usize,
     /// Compare the learners every this many updates.
-    #[arg(long, default_value_t = 25)]
+    #[arg(long, default_value_t = 25, value_parser = super::bounded::count(1, 1_000_000))]
     every: usize,
     /// Batch size.
-    #[arg(long, default_value_t = 256)]
+    #[arg(long, default_value_t = 256, value_parser = super::bounded::count(1, 65_536))]
     batch: usize,
     /// Reference variant (as bench-update names them: f32, bf16, f32-cl, bf16-cl, f32-native, +mlp16).
     #[arg(long, default_value = "f32-cl")]
@@ -61,7 +61,7 @@ pub struct PrecisionArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// libtorch intra-op threads (0: libtorch's default).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = super::bounded::threads())]
     threads: usize,
     /// Where the comparison is written as CSV.
     #[arg(long, default_value = "precision_check.csv")]
@@ -249,6 +249,9 @@ pub fn run(args: PrecisionArgs) -> Result<()> {
         ..Default::default()
     };
     let config = Config::resolve(&layers)?;
+    // Both variant names before the minutes of collecting episodes.
+    parse_variant(&args.reference).context("--reference")?;
+    parse_variant(&args.candidate).context("--candidate")?;
     device::set_threads(args.threads);
     let (replay, obs_shape, action_dim) = collect(&config, args.episodes, args.seed)?;
     let base = AgentSpec::from_config(&config, obs_shape, action_dim);

@@ -23,13 +23,13 @@ use super::bench_update::{bench_batch, load_average, parse_variant, stats, sync}
 #[derive(Debug, Args)]
 pub struct ProfileArgs {
     /// Batch size.
-    #[arg(long, default_value_t = 256)]
+    #[arg(long, default_value_t = 256, value_parser = super::bounded::count(1, 65_536))]
     batch: usize,
     /// Timed updates (after the warm-up); each layer and peak is timed this many times too.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = super::bounded::count(1, 10_000))]
     updates: usize,
     /// Untimed updates first.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = super::bounded::count(0, 10_000))]
     warmup: usize,
     /// Critic kind.
     #[arg(long, default_value = "distributional", value_parser = ["distributional", "scalar"])]
@@ -39,7 +39,7 @@ pub struct ProfileArgs {
     #[arg(long)]
     variant: Option<String>,
     /// libtorch intra-op threads (0: libtorch's default).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = super::bounded::threads())]
     threads: usize,
     /// Compute device.
     #[arg(long, default_value = "auto", value_parser = ["cpu", "cuda", "auto"])]

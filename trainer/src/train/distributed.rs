@@ -321,41 +321,12 @@ pub fn run(
 
     // Evaluations run beside training, on a CPU copy of the policy.
     let mut background = BackgroundEval::start(s.config(), cpu_spec, s.config().save_gif)?;
-    let mut handles: Vec<JoinHandle<Option<Episode>>> = Vec::new();
-    for index in 0..s.config().actors {
-        let setup = ActorSetup {
-            index,
-            config: s.config().clone(),
-            spec: cpu_spec,
-            schedule: s.schedule(),
-            rng: s.actor_rng(index).clone(),
-            first_seed: s.env_seed(index as u64),
-            seed_steps,
-            train_steps,
-        };
-        let shared = Arc::clone(&shared);
-        let tx = tx.clone();
-        let handle = std::thread::Builder::new()
-            .name(format!("actor-{index}"))
-            .spawn(move || match actor_loop(setup, shared, tx.clone()) {
-                Ok(in_progress) => Some(in_progress),
-                Err(e) => {
-                    let _ = tx.send(ActorMessage::Failed(index, e.to_string()));
-                    None
-                }
-            })
-            .map_err(|e| TrainError::Actor {
-                actor: index,
-                message: format!("cannot start its thread: {e}"),
-            })?;
-        handles.push(handle);
-    }
-    drop(tx);
+    // The broker first: an error here returns before any actor thread exists (a thread still
+    // loading its env while the process exits crashed in the libraries' global destructors).
     let mut remote = match broker_url {
         Some(url) => match open_remote(s, url, stop) {
             Ok(r) => Some(r),
             Err(e) => {
-                shared.stop.store(true, Ordering::Relaxed);
                 if let TrainError::Broker(BrokerError::Interrupted { .. }) = e {
                     // Before the loop: nothing new to checkpoint; a resumed run keeps its own.
                     return Err(TrainError::StoppedWaiting {
@@ -369,6 +340,44 @@ pub fn run(
         },
         None => None,
     };
+    let mut handles: Vec<JoinHandle<Option<Episode>>> = Vec::new();
+    for index in 0..s.config().actors {
+        let setup = ActorSetup {
+            index,
+            config: s.config().clone(),
+            spec: cpu_spec,
+            schedule: s.schedule(),
+            rng: s.actor_rng(index).clone(),
+            first_seed: s.env_seed(index as u64),
+            seed_steps,
+            train_steps,
+        };
+        let for_actor = Arc::clone(&shared);
+        let tx = tx.clone();
+        let handle = std::thread::Builder::new()
+            .name(format!("actor-{index}"))
+            .spawn(move || match actor_loop(setup, for_actor, tx.clone()) {
+                Ok(in_progress) => Some(in_progress),
+                Err(e) => {
+                    let _ = tx.send(ActorMessage::Failed(index, e.to_string()));
+                    None
+                }
+            })
+            .map_err(|e| TrainError::Actor {
+                actor: index,
+                message: format!("cannot start its thread: {e}"),
+            });
+        match handle {
+            Ok(h) => handles.push(h),
+            Err(e) => {
+                // No thread outlives the error: the ones started stop at their next step.
+                shared.stop.store(true, Ordering::Relaxed);
+                handles.into_iter().for_each(|h| drop(h.join()));
+                return Err(e);
+            }
+        }
+    }
+    drop(tx);
     let prefetcher = s.prefetcher();
     let loop_started = Instant::now();
     // Ok(true): stopped on request.

@@ -1,0 +1,292 @@
+//! Every flag of every `trainer` subcommand that takes a value, and every number of the
+//! configuration (`--set KEY=VALUE`, keys read from `trainer config`), given NaN, ±inf, 0, −1,
+//! 1e300, u64::MAX, i64::MIN and seeded huge or tiny numbers, exits 0 or with a clear error:
+//! never a panic, an abort or a hang (`fuzzkit::cli`; flags read from each subcommand's
+//! `--help`, so a new flag or key is probed without touching this test). `D3RQ_CLI_SEED`
+//! picks other random values.
+
+mod common;
+
+use common::redis_server::RedisServer;
+use fuzzkit::cli::{self, Case, CaseEnd, CaseLimits, CliTarget};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+fn s(v: &[&str]) -> Vec<String> {
+    v.iter().map(|x| x.to_string()).collect()
+}
+
+/// A state run of 1000 frames on cartpole_balance (about 2 s): what every `train` case
+/// changes one value of.
+fn tiny_train(runs: &Path) -> Vec<String> {
+    let mut args = s(&[
+        "--task",
+        "cartpole_balance",
+        "--obs",
+        "state",
+        "--no-progress",
+        "--threads",
+        "1",
+        "--frames",
+        "1000",
+        "--runs-dir",
+    ]);
+    args.push(runs.display().to_string());
+    for set in [
+        "seed_frames=500",
+        "eval_every_frames=1000",
+        "eval_episodes=1",
+        "batch_size=32",
+        "hidden_dim=64",
+        "save_gif=false",
+        "checkpoint_every_frames=1000",
+    ] {
+        args.extend(s(&["--set", set]));
+    }
+    args
+}
+
+/// The numeric keys of the resolved configuration (`key = 12`, `key = 0.5`), from `trainer
+/// config`'s TOML.
+fn numeric_config_keys(bin: &Path) -> Vec<String> {
+    let out = std::process::Command::new(bin)
+        .arg("config")
+        .env("OMP_WAIT_POLICY", "passive")
+        .output()
+        .expect("trainer config runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| l.split_once(" = "))
+        .filter(|(_, v)| v.trim().parse::<f64>().is_ok())
+        .map(|(k, _)| k.trim().to_string())
+        .collect()
+}
+
+#[derive(Default)]
+struct Tally {
+    ok: usize,
+    refused: usize,
+    broken: Vec<Case>,
+    slowest: Vec<(Duration, String)>,
+}
+
+impl Tally {
+    fn add(&mut self, cases: Vec<Case>) {
+        for case in cases {
+            self.slowest.push((case.elapsed, case.args.join(" ")));
+            match case.end {
+                CaseEnd::Ok => self.ok += 1,
+                CaseEnd::Refused(_) => self.refused += 1,
+                CaseEnd::Broken(_) => self.broken.push(case),
+            }
+        }
+    }
+}
+
+#[test]
+fn no_value_of_any_flag_or_setting_panics_aborts_or_hangs() {
+    let seed: u64 = std::env::var("D3RQ_CLI_SEED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(20261220);
+    let dir = common::scratch("cli-properties");
+    let bin = PathBuf::from(env!("CARGO_BIN_EXE_trainer"));
+    let redis = RedisServer::start("cli-properties", None);
+    // A finished run for export and compare to read.
+    let runs = dir.join("fixture");
+    common::run_ok(
+        common::trainer()
+            .arg("train")
+            .args(tiny_train(&runs))
+            .env("OMP_WAIT_POLICY", "passive"),
+    );
+    let run = common::only_run(&runs, "cartpole_balance").expect("the fixture run");
+    let run = run.display().to_string();
+    let case_runs = dir.join("runs");
+    let target = |sub: &str, base: Vec<String>, skip: &[(&str, &str)]| CliTarget {
+        bin: bin.clone(),
+        subcommand: s(&[sub]),
+        base,
+        skip: skip
+            .iter()
+            .map(|(f, why)| (f.to_string(), why.to_string()))
+            .collect(),
+        // Passive OpenMP from the start: the trainer would otherwise re-execute itself once.
+        env: vec![
+            ("OMP_WAIT_POLICY".into(), "passive".into()),
+            ("RUST_BACKTRACE".into(), "0".into()),
+        ],
+        cwd: Some(dir.to_path_buf()),
+    };
+    let path_flag = ("--runs-dir", "a path: every number is a valid folder name");
+    // A path where every number is a valid file name: each case would run the whole command.
+    let out_file = |flag: &'static str| (flag, "an output path: every number is a valid file name");
+    let targets = [
+        target("train", tiny_train(&case_runs), &[path_flag]),
+        target("config", vec![], &[]),
+        target(
+            "actor",
+            s(&["--broker", &redis.url(), "--learner-timeout", "0.5"]),
+            &[],
+        ),
+        target(
+            "export",
+            s(&[
+                "--run",
+                &run,
+                "--out",
+                "x.onnx",
+                "--check-observations",
+                "2",
+            ]),
+            &[],
+        ),
+        target("compare", s(&[&run, "--out", "c.png"]), &[]),
+        target(
+            "bench-update",
+            s(&[
+                "--obs",
+                "state",
+                "--batch",
+                "16",
+                "--rounds",
+                "1",
+                "--per-round",
+                "1",
+                "--warmup",
+                "0",
+                "--variants",
+                "f32",
+                "--threads",
+                "1",
+            ]),
+            &[("--pytorch", "a path to a Python; bench-update runs it")],
+        ),
+        target(
+            "bench-broker",
+            s(&[
+                "--broker",
+                &redis.url(),
+                "--obs",
+                "state",
+                "--episodes",
+                "1",
+                "--repeat",
+                "1",
+            ]),
+            &[],
+        ),
+        target(
+            "profile-update",
+            s(&[
+                "--batch",
+                "8",
+                "--updates",
+                "1",
+                "--warmup",
+                "0",
+                "--threads",
+                "1",
+            ]),
+            &[out_file("--csv")],
+        ),
+        target(
+            "precision-check",
+            s(&[
+                "--episodes",
+                "1",
+                "--updates",
+                "2",
+                "--every",
+                "1",
+                "--batch",
+                "8",
+                "--threads",
+                "1",
+            ]),
+            &[out_file("--csv")],
+        ),
+        target(
+            "parity-bundle",
+            s(&[
+                "--episodes",
+                "1",
+                "--updates",
+                "1",
+                "--batch",
+                "4",
+                "--threads",
+                "1",
+            ]),
+            &[out_file("--out")],
+        ),
+    ];
+    let values = cli::values(seed, 1);
+    let limits = CaseLimits {
+        timeout: Duration::from_secs(90),
+        ..CaseLimits::default()
+    };
+    let mut tally = Tally::default();
+    for t in &targets {
+        let started = std::time::Instant::now();
+        let cases = cli::probe(t, &values, limits, 2).unwrap();
+        eprintln!(
+            "{}: {} cases in {:.0} s",
+            t.subcommand[0],
+            cases.len(),
+            started.elapsed().as_secs_f64()
+        );
+        tally.add(cases);
+    }
+    // Every number of the configuration through `config`, which resolves and validates it;
+    // what `config` accepts then goes through a short `train`, which uses it (what it refuses
+    // `train` refuses by the same check before anything starts).
+    let keys = numeric_config_keys(&bin);
+    assert!(
+        keys.iter().any(|k| k == "batch_size") && keys.len() >= 10,
+        "numeric keys read from `trainer config`: {keys:?}"
+    );
+    let config = &targets[1];
+    let config_cases = cli::run_cases(
+        config,
+        &cli::set_cases(&[], "--set", &keys, &values),
+        limits,
+        2,
+    );
+    let accepted: Vec<Vec<String>> = config_cases
+        .iter()
+        .filter(|c| matches!(c.end, CaseEnd::Ok))
+        .map(|c| [targets[0].base.clone(), c.args[1..].to_vec()].concat())
+        .collect();
+    tally.add(config_cases);
+    let started = std::time::Instant::now();
+    let train_cases = cli::run_cases(&targets[0], &accepted, limits, 2);
+    eprintln!(
+        "train with each setting `config` accepted: {} cases in {:.0} s",
+        train_cases.len(),
+        started.elapsed().as_secs_f64()
+    );
+    tally.add(train_cases);
+    eprintln!(
+        "{} cases: {} exit 0, {} refused, {} broken (seed {seed}; {} config keys)",
+        tally.ok + tally.refused + tally.broken.len(),
+        tally.ok,
+        tally.refused,
+        tally.broken.len(),
+        keys.len()
+    );
+    tally.slowest.sort();
+    for (t, args) in tally.slowest.iter().rev().take(8) {
+        eprintln!("  {:.2} s  {args}", t.as_secs_f64());
+    }
+    assert!(
+        tally.broken.is_empty(),
+        "{}",
+        cli::findings(&bin, &tally.broken)
+    );
+}
