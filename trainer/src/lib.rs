@@ -12,6 +12,8 @@
 
 #![warn(missing_docs)]
 
+// What an actor is (no libtorch), used here under the paths it had before it moved.
+pub use acting::{obs_shape, rng, schedule};
 pub mod agent;
 pub mod augment;
 pub mod broker;
@@ -27,14 +29,11 @@ pub mod export;
 pub mod fsio;
 pub mod memory;
 pub mod nets;
-pub mod obs_shape;
 pub mod optim;
 pub mod plot;
 pub mod replay;
-pub mod rng;
 pub mod run_dir;
 pub mod run_lock;
-pub mod schedule;
 pub mod temp_file;
 pub mod train;
 

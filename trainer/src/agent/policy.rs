@@ -256,11 +256,5 @@ impl Policy {
     }
 }
 
-/// One observation on the host.
-#[derive(Debug, Clone, Copy)]
-pub enum HostObs<'a> {
-    /// `u8[C·H·W]`.
-    Pixels(&'a [u8]),
-    /// `f32[S]`.
-    State(&'a [f32]),
-}
+/// One observation on the host (defined with the environments, in `acting`).
+pub use acting::env::HostObs;

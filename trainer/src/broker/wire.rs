@@ -94,12 +94,12 @@ pub fn encode_episode(shape: &RunShape, episode: &Episode, info: EpisodeInfo) ->
     let steps = episode.len();
     let mut raw = Vec::with_capacity(raw_len(shape.layout, shape.action_dim, steps));
     match shape.layout {
-        ObsShape::Pixels { .. } => raw.extend_from_slice(&episode.frames),
-        ObsShape::State { .. } => push_f32s(&mut raw, &episode.states),
+        ObsShape::Pixels { .. } => raw.extend_from_slice(episode.frames()),
+        ObsShape::State { .. } => push_f32s(&mut raw, episode.states()),
     }
-    push_f32s(&mut raw, &episode.actions);
-    push_f32s(&mut raw, &episode.rewards);
-    push_f32s(&mut raw, &episode.discounts);
+    push_f32s(&mut raw, episode.actions());
+    push_f32s(&mut raw, episode.rewards());
+    push_f32s(&mut raw, episode.discounts());
     let header = Header {
         run: shape.run.clone(),
         task: shape.task.clone(),
@@ -310,10 +310,10 @@ mod tests {
         let bytes = encode_episode(&shape, &e, info());
         let (back, got) = decode_episode(&shape, &bytes).unwrap();
         assert_eq!(got, info());
-        assert_eq!(back.frames, e.frames);
-        assert_eq!(back.actions, e.actions);
-        assert_eq!(back.rewards, e.rewards);
-        assert_eq!(back.discounts, e.discounts);
+        assert_eq!(back.frames(), e.frames());
+        assert_eq!(back.actions(), e.actions());
+        assert_eq!(back.rewards(), e.rewards());
+        assert_eq!(back.discounts(), e.discounts());
         assert_eq!(back.observations(), 6);
 
         let state = RunShape {
@@ -326,7 +326,7 @@ mod tests {
         s.push(&[0.1, 0.2], 0.5, 0.0, ObsRef::State(&[4.0, 5.0, 6.0]))
             .unwrap();
         let (back, _) = decode_episode(&state, &encode_episode(&state, &s, info())).unwrap();
-        assert_eq!(back.states, s.states);
+        assert_eq!(back.states(), s.states());
     }
 
     #[test]

@@ -6,12 +6,11 @@
 //! (zeros for the reset slot). A transition starts at any slot whose episode still holds the
 //! `frame_stack − 1` observations before it and the `n` after it.
 
-mod episode;
 mod persist;
 mod prefetch;
 mod sample;
 
-pub use episode::{Episode, EpisodeShapeError, ObsRef};
+pub use acting::episode::{Episode, EpisodeShapeError, ObsRef};
 pub use persist::REPLAY_FILE;
 pub use prefetch::{PrefetchError, Prefetcher, Prepared};
 pub use sample::{BatchObs, HostBatch, SampleError};
@@ -170,8 +169,8 @@ impl Replay {
         }
         let per = self.layout.frame_len();
         let stored = match self.layout {
-            ObsShape::Pixels { .. } => episode.frames.len(),
-            ObsShape::State { .. } => episode.states.len(),
+            ObsShape::Pixels { .. } => episode.frames().len(),
+            ObsShape::State { .. } => episode.states().len(),
         };
         if stored != n_obs * per {
             return Err(ReplayError::Layout {
@@ -185,9 +184,9 @@ impl Replay {
             let slot = self.head;
             match self.layout {
                 ObsShape::Pixels { .. } => self.frames[slot * per..(slot + 1) * per]
-                    .copy_from_slice(&episode.frames[k * per..(k + 1) * per]),
+                    .copy_from_slice(&episode.frames()[k * per..(k + 1) * per]),
                 ObsShape::State { .. } => self.states[slot * per..(slot + 1) * per]
-                    .copy_from_slice(&episode.states[k * per..(k + 1) * per]),
+                    .copy_from_slice(&episode.states()[k * per..(k + 1) * per]),
             }
             let dst = &mut self.actions[slot * a..(slot + 1) * a];
             if k == 0 {
@@ -195,9 +194,9 @@ impl Replay {
                 self.rewards[slot] = 0.0;
                 self.discounts[slot] = 1.0;
             } else {
-                dst.copy_from_slice(&episode.actions[(k - 1) * a..k * a]);
-                self.rewards[slot] = episode.rewards[k - 1];
-                self.discounts[slot] = episode.discounts[k - 1];
+                dst.copy_from_slice(&episode.actions()[(k - 1) * a..k * a]);
+                self.rewards[slot] = episode.rewards()[k - 1];
+                self.discounts[slot] = episode.discounts()[k - 1];
             }
             self.episode_of[slot] = id;
             self.step_of[slot] = k as u32;

@@ -10,13 +10,13 @@ pub struct Episode {
     layout: ObsShape,
     action_dim: usize,
     /// Newest frame (pixels, `u8[3·H·W]`) per observation.
-    pub(crate) frames: Vec<u8>,
+    frames: Vec<u8>,
     /// State vector per observation.
-    pub(crate) states: Vec<f32>,
+    states: Vec<f32>,
     /// `action_dim` values per step.
-    pub(crate) actions: Vec<f32>,
-    pub(crate) rewards: Vec<f32>,
-    pub(crate) discounts: Vec<f32>,
+    actions: Vec<f32>,
+    rewards: Vec<f32>,
+    discounts: Vec<f32>,
     observations: usize,
 }
 
@@ -72,6 +72,11 @@ impl Episode {
     /// The reward of each step.
     pub fn rewards(&self) -> &[f32] {
         &self.rewards
+    }
+
+    /// The discount after each step (0 where the episode ended in a terminal state).
+    pub fn discounts(&self) -> &[f32] {
+        &self.discounts
     }
 
     /// Number of observations recorded (steps + 1 once started).
