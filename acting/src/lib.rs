@@ -14,5 +14,6 @@ pub mod explore;
 pub mod obs_shape;
 pub mod rng;
 pub mod schedule;
+pub mod stop;
 
 pub use actor::{ActError, Actor, Exploration, Stepped};

@@ -1,18 +1,14 @@
 //! Scale-out through Redis (DESIGN.md, "Scale-out"): remote actors on any machine feed one
-//! learner. Per run, the broker holds its description (config, shapes), a heartbeat, the
-//! newest weights (a versioned hash), the rate limiter's bounds and a stream of whole episodes.
-//! Rooms: [`link`] (a connection that reconnects), [`keys`] (the key layout), [`wire`] and
-//! [`weights`] (message formats), [`learner`] (the learner's side), [`actor`] (`trainer actor`).
+//! learner. The wire itself (link, keys, message formats) is the `broker` crate, re-exported
+//! here; this module holds the learner's side ([`learner`]) and `trainer actor` ([`actor`]).
+
+pub use ::broker::{error, keys, link, weights, wire};
 
 pub mod actor;
-pub mod error;
-pub mod keys;
 pub mod learner;
-pub mod link;
-pub mod weights;
-pub mod wire;
 
+pub use ::broker::{
+    decode_episode, encode_episode, BrokerError, EpisodeInfo, RunShape, WireError, PROTOCOL_VERSION,
+};
 pub use actor::{run_actor, ActorOptions, ActorSummary};
-pub use error::{BrokerError, WireError};
 pub use learner::{BrokerCursor, LearnerBroker, Received};
-pub use wire::{decode_episode, encode_episode, EpisodeInfo, RunShape, PROTOCOL_VERSION};

@@ -9,8 +9,8 @@ use std::time::{Duration, Instant};
 
 use redis::{Client, Connection, RedisError, RedisResult};
 
-use super::error::BrokerError;
-use crate::train::StopRequest;
+use crate::error::BrokerError;
+use acting::stop::StopRequest;
 
 /// How often a wait says it is still waiting.
 pub const WAIT_REPORT_EVERY: Duration = Duration::from_secs(10);

@@ -3,11 +3,11 @@
 //! bytes. Decoding checks everything against the run before allocating, so a message of another
 //! run, task, shape or protocol version, or a torn one, is dropped with its reason.
 
-use crate::obs_shape::ObsShape;
+use acting::obs_shape::ObsShape;
 use serde::{Deserialize, Serialize};
 
-use super::error::WireError;
-use crate::replay::Episode;
+use crate::error::WireError;
+use acting::episode::Episode;
 
 /// Version of the episode and weights formats and of the key layout; actors and learner must
 /// speak the same one. 2: the header's observation layout is [`ObsShape`]'s form
@@ -237,11 +237,11 @@ pub fn decode_episode(shape: &RunShape, bytes: &[u8]) -> Result<(Episode, Episod
     let obs_at = |i: usize| match layout {
         ObsShape::Pixels { .. } => {
             let n = layout.frame_len();
-            crate::replay::ObsRef::Frame(&obs[i * n..(i + 1) * n])
+            acting::episode::ObsRef::Frame(&obs[i * n..(i + 1) * n])
         }
-        ObsShape::State { dim } => crate::replay::ObsRef::State(&states[i * dim..(i + 1) * dim]),
+        ObsShape::State { dim } => acting::episode::ObsRef::State(&states[i * dim..(i + 1) * dim]),
     };
-    let shape_err = |e: crate::replay::EpisodeShapeError| WireError::Corrupt(e.to_string());
+    let shape_err = |e: acting::episode::EpisodeShapeError| WireError::Corrupt(e.to_string());
     episode.start(obs_at(0)).map_err(shape_err)?;
     for t in 0..steps {
         episode
@@ -259,7 +259,7 @@ pub fn decode_episode(shape: &RunShape, bytes: &[u8]) -> Result<(Episode, Episod
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::replay::ObsRef;
+    use acting::episode::ObsRef;
 
     fn pixel_shape() -> RunShape {
         RunShape {

@@ -3,9 +3,16 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::error::WireError;
-use super::wire::{join_message, split_message};
-use crate::agent::HostWeights;
+use crate::error::WireError;
+use crate::wire::{join_message, split_message};
+
+/// Policy weights as plain host data (shareable between threads and machines, unlike
+/// tensors).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HostWeights {
+    /// `(name, shape, values)`, in the policy's order of named weights.
+    pub tensors: Vec<(String, Vec<i64>, Vec<f32>)>,
+}
 
 const WEIGHTS_MAGIC: &[u8; 8] = b"D3RQWTS\0";
 
