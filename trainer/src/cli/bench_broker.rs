@@ -13,11 +13,12 @@ use trainer::agent::{AgentSpec, Policy};
 use trainer::broker::actor::send_episode;
 use trainer::broker::keys::RunKeys;
 use trainer::broker::link::Link;
-use trainer::broker::weights::encode_weights;
+use trainer::broker::weights::{decode_weights, encode_weights};
 use trainer::broker::wire::raw_len;
 use trainer::broker::{decode_episode, encode_episode, EpisodeInfo, LearnerBroker, RunShape};
 use trainer::config::{Config, UserLayers};
 use trainer::env::make_env;
+use trainer::export::{policy_metadata, policy_model};
 use trainer::replay::{Episode, Replay};
 use trainer::rng::Rng;
 
@@ -192,7 +193,92 @@ fn measure(args: &BenchBrokerArgs, obs: &str) -> Result<Measured> {
     })
 }
 
-/// Runs the benchmark and prints its table.
+/// What one policy version costs in each form an actor could act with it (medians of 5):
+/// today's weights message loaded into libtorch, and the exported ONNX compiled by the runtime.
+struct VersionCost {
+    weights_mb: f64,
+    onnx_mb: f64,
+    /// Learner: host copy of the weights and their message.
+    encode_weights_ms: f64,
+    /// Learner: the export graph with these weights, serialised.
+    export_onnx_ms: f64,
+    /// Actor: message decoded and copied into a libtorch policy.
+    load_weights_ms: f64,
+    /// Actor: the ONNX written to a temporary file and loaded by the runtime (native engine,
+    /// no check against tract / with it).
+    compile_ms: f64,
+    compile_verified_ms: f64,
+}
+
+fn version_cost(config: &Config) -> Result<VersionCost> {
+    const REPS: usize = 5;
+    let env = make_env(config, false)?;
+    let mut spec = AgentSpec::from_config(config, env.obs_shape(), env.action_dim());
+    // What export writes: f32, channels first.
+    spec.precision = trainer::config::Precision::F32;
+    spec.mlp_precision = trainer::config::Precision::F32;
+    spec.channels_last = false;
+    let mut policy = Policy::new(spec, tch::Device::Cpu);
+    let task = dmc::Env::new(dmc::suite::get(&config.task)?, &trainer::env::xml_dir())?;
+    let metadata = policy_metadata(config, env.obs_shape(), task.action_spec(), 0, None);
+    let timed = |f: &mut dyn FnMut() -> Result<()>| -> Result<f64> {
+        let mut t = Vec::with_capacity(REPS);
+        for _ in 0..REPS {
+            let start = Instant::now();
+            f()?;
+            t.push(start.elapsed().as_secs_f64());
+        }
+        Ok(1e3 * median(t))
+    };
+    let mut message = Vec::new();
+    let encode_weights_ms = timed(&mut || {
+        message = encode_weights(1, &policy.host_weights()?);
+        Ok(())
+    })?;
+    let mut onnx = Vec::new();
+    let export_onnx_ms = timed(&mut || {
+        use prost::Message;
+        onnx = policy_model(&policy, &metadata)?.encode_to_vec();
+        Ok(())
+    })?;
+    let load_weights_ms = timed(&mut || {
+        let (_, w) = decode_weights(&message)?;
+        policy.load_host_weights(&w)?;
+        Ok(())
+    })?;
+    let dir = std::env::temp_dir().join(format!("d3rq-version-cost-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let path = dir.join("policy.onnx");
+    let compile = |verify: bool| -> Result<f64> {
+        timed(&mut || {
+            std::fs::write(&path, &onnx)?;
+            let opts = runtime::LoadOptions {
+                verify,
+                ..runtime::LoadOptions::for_task(config.task.clone())
+            };
+            let p = runtime::Policy::load_with(&path, &opts)?;
+            anyhow::ensure!(
+                p.info().engine == runtime::EngineKind::Native,
+                "the export did not load on the native engine"
+            );
+            Ok(())
+        })
+    };
+    let compile_ms = compile(false)?;
+    let compile_verified_ms = compile(true)?;
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(VersionCost {
+        weights_mb: message.len() as f64 / 1e6,
+        onnx_mb: onnx.len() as f64 / 1e6,
+        encode_weights_ms,
+        export_onnx_ms,
+        load_weights_ms,
+        compile_ms,
+        compile_verified_ms,
+    })
+}
+
+/// Runs the benchmark and prints its tables.
 pub fn run(args: BenchBrokerArgs) -> Result<()> {
     println!(
         "| task, obs | steps/episode | raw MB | on the wire MB | zstd ratio | wire bytes/step | encode ms | decode ms | episodes/s through the broker | frames/s | learner ingest ms/episode | weights MB per fetch |"
@@ -216,6 +302,30 @@ pub fn run(args: BenchBrokerArgs) -> Result<()> {
             m.episodes_per_s * frames,
             m.ingest_ms,
             m.weights_mb,
+        );
+    }
+    println!();
+    println!(
+        "| task, obs: one policy version | weights message MB | ONNX MB | learner: weights message ms | learner: export ONNX ms | actor: weights into libtorch ms | actor: ONNX compiled by the runtime ms | … with the tract check ms |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for obs in args.obs.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let config = Config::resolve(&UserLayers {
+            file: None,
+            sets: vec![format!("task={}", args.task), format!("obs={obs}")],
+            flags: Default::default(),
+        })?;
+        let c = version_cost(&config).with_context(|| format!("{obs} policy versions"))?;
+        println!(
+            "| {} {obs} | {:.2} | {:.2} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
+            args.task,
+            c.weights_mb,
+            c.onnx_mb,
+            c.encode_weights_ms,
+            c.export_onnx_ms,
+            c.load_weights_ms,
+            c.compile_ms,
+            c.compile_verified_ms
         );
     }
     Ok(())

@@ -12,6 +12,7 @@ use crate::agent::{AgentSpec, Policy};
 use crate::checkpoint::{self, Checkpoint, CHECKPOINT_FILE};
 use crate::config::{Config, Precision};
 use crate::csv_log::CsvLog;
+use crate::obs_shape::ObsShape;
 use crate::run_dir::EVAL_CSV;
 
 /// A policy ready to export.
@@ -105,19 +106,7 @@ pub fn load_source(
     let eval_csv = log_dir.join(EVAL_CSV);
     let last_eval_return = last_eval_return(&eval_csv, Some(frames_trained))
         .or_else(|| last_eval_return(&eval_csv, ckpt.state.last_eval_frame));
-    let (obs_kind, obs_shape, frame_stack) = obs.contract_form();
-    let metadata = PolicyMetadata {
-        task: config.task.clone(),
-        obs_kind,
-        obs_shape,
-        frame_stack,
-        action_repeat: config.action_repeat as u32,
-        action_low: bounds.minimum.iter().map(|&v| v as f32).collect(),
-        action_high: bounds.maximum.iter().map(|&v| v as f32).collect(),
-        frames_trained,
-        last_eval_return,
-        version: contract::PROJECT_VERSION.to_string(),
-    };
+    let metadata = policy_metadata(&config, obs, bounds, frames_trained, last_eval_return);
     Ok(ExportSource {
         checkpoint: path,
         config,
@@ -176,4 +165,29 @@ fn last_eval_return(eval_csv: &Path, last_eval_frame: Option<u64>) -> Option<f64
         .find(|(f, _)| *f == frame)
         .map(|&(_, r)| r)
         .filter(|r| r.is_finite())
+}
+
+/// The metadata of a policy a run of `config` acts with: its task, observation, action
+/// repeat and `bounds`, trained for `frames_trained` (what `trainer export` writes, and what the
+/// learner publishes with each policy version).
+pub fn policy_metadata(
+    config: &Config,
+    obs: ObsShape,
+    bounds: &dmc::ActionSpec,
+    frames_trained: u64,
+    last_eval_return: Option<f64>,
+) -> PolicyMetadata {
+    let (obs_kind, obs_shape, frame_stack) = obs.contract_form();
+    PolicyMetadata {
+        task: config.task.clone(),
+        obs_kind,
+        obs_shape,
+        frame_stack,
+        action_repeat: config.action_repeat as u32,
+        action_low: bounds.minimum.iter().map(|&v| v as f32).collect(),
+        action_high: bounds.maximum.iter().map(|&v| v as f32).collect(),
+        frames_trained,
+        last_eval_return,
+        version: contract::PROJECT_VERSION.to_string(),
+    }
 }

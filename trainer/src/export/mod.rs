@@ -23,6 +23,6 @@ pub mod write;
 
 pub use check::{check_file, reference_actions, Agreement, Observations, MAX_CHECK_OBSERVATIONS};
 pub use error::ExportError;
-pub use from_run::{checkpoint_path, load_source, ExportSource};
+pub use from_run::{checkpoint_path, load_source, policy_metadata, ExportSource};
 pub use policy_graph::policy_model;
 pub use write::{export_policy, export_policy_with, ExportOptions, ExportReport};
