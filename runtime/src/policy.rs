@@ -256,6 +256,13 @@ impl Policy {
         PolicyModel::load(path.as_ref(), opts)?.policy()
     }
 
+    /// Loads a policy from the bytes of an ONNX file already in memory (a policy version
+    /// received from a learner), `name` standing for its path in errors and in
+    /// [`PolicyInfo::path`]. Weights in external data files are looked for beside `name`.
+    pub fn load_bytes(bytes: &[u8], name: impl AsRef<Path>, opts: &LoadOptions) -> Result<Policy> {
+        PolicyModel::load_bytes(bytes, name.as_ref(), opts)?.policy()
+    }
+
     /// What the policy is.
     pub fn info(&self) -> &PolicyInfo {
         &self.model.info
@@ -725,7 +732,16 @@ impl PolicyModel {
     /// Loads, checks and prepares the policy in `path`: its signature, its engines, its
     /// outputs, then (native engine, `verify`) one observation through both engines.
     pub fn load(path: &Path, opts: &LoadOptions) -> Result<Arc<PolicyModel>> {
-        let mut file = ModelFile::read(path)?;
+        Self::prepare(ModelFile::read(path)?, path, opts)
+    }
+
+    /// [`PolicyModel::load`] of an ONNX file's bytes already in memory, `name` standing for
+    /// its path.
+    pub fn load_bytes(bytes: &[u8], name: &Path, opts: &LoadOptions) -> Result<Arc<PolicyModel>> {
+        Self::prepare(ModelFile::from_bytes(name, bytes)?, name, opts)
+    }
+
+    fn prepare(mut file: ModelFile, path: &Path, opts: &LoadOptions) -> Result<Arc<PolicyModel>> {
         let signature = resolve_signature(&file, path, opts)?;
         let graph = file.proto.graph.as_mut().expect("checked by ModelFile");
         let batch_symbol = crate::batch::bind_batch(graph, &file.input_name, opts.batch)

@@ -359,3 +359,30 @@ fn a_graph_whose_intermediate_tensor_is_huge_is_refused_on_both_engines() {
     let err = Policy::load(&path).unwrap_err().to_string();
     assert!(err.contains("limit"), "{err}");
 }
+
+#[test]
+fn a_policy_in_memory_loads_as_its_file_does_and_bad_bytes_are_named() {
+    // What an actor receives from a learner: the exported file's bytes, never on disk.
+    let model = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../models/cartpole_swingup_state.onnx");
+    let bytes = std::fs::read(&model).unwrap();
+    let mut from_file = Policy::load(&model).unwrap();
+    let mut from_bytes =
+        Policy::load_bytes(&bytes, "policy version 7", &LoadOptions::default()).unwrap();
+    assert_eq!(from_bytes.info().engine, from_file.info().engine);
+    assert_eq!(
+        from_bytes.info().path,
+        std::path::PathBuf::from("policy version 7")
+    );
+    let obs: Vec<f32> = (0..5).map(|i| 0.1 * i as f32 - 0.2).collect();
+    let a = from_file.act(obs.as_slice()).unwrap().to_vec();
+    assert_eq!(from_bytes.act(obs.as_slice()).unwrap(), a.as_slice());
+    let err = Policy::load_bytes(
+        &bytes[..bytes.len() / 2],
+        "policy version 8",
+        &LoadOptions::default(),
+    )
+    .unwrap_err();
+    assert!(matches!(err, RuntimeError::NotOnnx { .. }), "{err:?}");
+    assert!(err.to_string().contains("policy version 8"), "{err}");
+}

@@ -204,7 +204,7 @@ struct VersionCost {
     export_onnx_ms: f64,
     /// Actor: message decoded and copied into a libtorch policy.
     load_weights_ms: f64,
-    /// Actor: the ONNX written to a temporary file and loaded by the runtime (native engine,
+    /// Actor: the ONNX's bytes loaded by the runtime (`Policy::load_bytes`; native engine,
     /// no check against tract / with it).
     compile_ms: f64,
     compile_verified_ms: f64,
@@ -246,17 +246,13 @@ fn version_cost(config: &Config) -> Result<VersionCost> {
         policy.load_host_weights(&w)?;
         Ok(())
     })?;
-    let dir = std::env::temp_dir().join(format!("d3rq-version-cost-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
-    let path = dir.join("policy.onnx");
     let compile = |verify: bool| -> Result<f64> {
         timed(&mut || {
-            std::fs::write(&path, &onnx)?;
             let opts = runtime::LoadOptions {
                 verify,
                 ..runtime::LoadOptions::for_task(config.task.clone())
             };
-            let p = runtime::Policy::load_with(&path, &opts)?;
+            let p = runtime::Policy::load_bytes(&onnx, "policy version 1", &opts)?;
             anyhow::ensure!(
                 p.info().engine == runtime::EngineKind::Native,
                 "the export did not load on the native engine"
@@ -266,7 +262,6 @@ fn version_cost(config: &Config) -> Result<VersionCost> {
     };
     let compile_ms = compile(false)?;
     let compile_verified_ms = compile(true)?;
-    let _ = std::fs::remove_dir_all(&dir);
     Ok(VersionCost {
         weights_mb: message.len() as f64 / 1e6,
         onnx_mb: onnx.len() as f64 / 1e6,
