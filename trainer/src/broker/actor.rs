@@ -1,6 +1,8 @@
 //! `trainer actor --broker URL`: a remote actor. It joins a run from the broker alone (config,
 //! task and observation kind come from the learner), takes an actor id and its own seed stream,
-//! acts with the newest published weights, and sends each finished episode as one stream entry
+//! acts with the newest published weights — as the exported ONNX on the runtime's native engine,
+//! through the acting core (`acting::Actor`), so what acts is what `trainer export` would
+//! deploy — and sends each finished episode as one stream entry
 //! (so a kill mid-episode leaves nothing partial). It waits while the learner's rate limiter
 //! says the actors are ahead, and exits when the run finishes or the learner has been gone for
 //! the timeout.
@@ -8,6 +10,8 @@
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
+use acting::{Actor, Exploration};
+use prost::Message;
 use tch::Device;
 
 use super::error::BrokerError;
@@ -15,12 +19,11 @@ use super::keys::{meta, RunKeys, CURRENT_RUN, RUNS};
 use super::link::{Link, Watch, WAIT_REPORT_EVERY};
 use super::weights::decode_weights;
 use super::wire::{encode_episode, EpisodeInfo, RunShape, PROTOCOL_VERSION};
-use crate::agent::{AgentSpec, Policy};
-use crate::config::Config;
+use crate::agent::{AgentSpec, HostWeights, Policy};
+use crate::config::{Config, Precision};
 use crate::env::make_env;
-use crate::replay::Episode;
+use crate::export::{policy_metadata, policy_model};
 use crate::rng::Rng;
-use crate::train::acting::act_and_record;
 use crate::train::TrainError;
 
 /// Seed streams of remote actors start here (local actors use 0..N, evaluation `u64::MAX`).
@@ -43,7 +46,7 @@ pub struct ActorOptions {
     /// How long to wait for a learner that is not (or no longer) there before exiting; also
     /// how long an unreachable broker is retried.
     pub learner_timeout: Duration,
-    /// libtorch threads for acting.
+    /// libtorch threads for turning weights into the runtime's graph.
     pub threads: usize,
     /// How often to look for newer weights within an episode (they are also fetched between
     /// episodes): each fetch moves the whole policy (MBs for pixels), so this sets the broker's
@@ -318,7 +321,7 @@ pub fn run_actor(
     })?;
     let instance = instance_id();
     tch::set_num_threads(options.threads.max(1) as i32);
-    let mut env = make_env(&config, false)?;
+    let env = make_env(&config, false)?;
     let action_dim = env.action_dim();
     let shape = RunShape {
         run: joined.run.clone(),
@@ -326,15 +329,16 @@ pub fn run_actor(
         layout: env.obs_shape(),
         action_dim,
     };
-    let mut spec = AgentSpec::from_config(&config, env.obs_shape(), action_dim);
-    spec.channels_last = false; // single observations: NCHW is as fast and simpler
-    let mut policy = Policy::new(spec, Device::Cpu);
-    let schedule = config.schedule()?;
-    let seed_steps = config.seed_steps();
+    let mut versions = RuntimeVersions::new(&config, env.obs_shape(), action_dim)?;
+    let exploration = Exploration {
+        schedule: config.schedule()?,
+        seed_steps: config.seed_steps(),
+    };
+    let seed_steps = exploration.seed_steps;
     let mut rng = Rng::for_stream(config.seed, REMOTE_SEED_STREAMS + actor);
     let mut first_seed = Some(rng.next_u64() as u32);
+    let mut acting = Actor::new(env, exploration, rng);
     let mut version = 0u64;
-    let mut episode = Episode::new(shape.layout, action_dim);
     let mut sent = 0u64;
     log(&format!(
         "actor {actor} joined run {} on {} ({} {:?})",
@@ -362,7 +366,7 @@ pub fn run_actor(
             }
         };
         if let Some((v, w)) = joined.newer_weights(version)? {
-            policy.load_host_weights(&w)?;
+            acting.set_policy(versions.compile(v, &w)?, v)?;
             version = v;
         }
         if received >= seed_steps && version == 0 {
@@ -372,37 +376,27 @@ pub fn run_actor(
         }
         let started = Instant::now();
         let mut checked = Instant::now();
-        env.reset(first_seed.take())?;
-        episode.start(env.replay_obs())?;
-        let mut ret = 0.0f64;
+        acting.reset(first_seed.take())?;
         let mut t = 0u64;
         loop {
             let step = received + t;
             if checked.elapsed() >= options.weights_every {
                 checked = Instant::now();
                 if let Some((v, w)) = joined.newer_weights(version)? {
-                    policy.load_host_weights(&w)?;
+                    acting.set_policy(versions.compile(v, &w)?, v)?;
                     version = v;
                 }
             }
-            let (reward, last) = act_and_record(
-                (version > 0).then_some(&policy),
-                env.as_mut(),
-                &mut episode,
-                step,
-                seed_steps,
-                schedule.value(step),
-                &mut rng,
-            )?;
-            ret += reward as f64;
             t += 1;
-            if last {
+            if acting.step(step)?.last {
                 break;
             }
         }
+        let episode = acting.episode();
         if episode.is_empty() {
             continue;
         }
+        let ret = acting.episode_return();
         sent += 1;
         let info = EpisodeInfo {
             actor,
@@ -412,7 +406,7 @@ pub fn run_actor(
             seconds: started.elapsed().as_secs_f64(),
             weights_version: version,
         };
-        let message = encode_episode(&shape, &episode, info);
+        let message = encode_episode(&shape, episode, info);
         joined.send(&message, episode.len() as u64)?;
         log(&format!(
             "actor {actor}: episode {sent} return {ret:.1} ({} steps, {:.1} s, weights v{version}, {:.2} MB sent)",
@@ -420,5 +414,57 @@ pub fn run_actor(
             started.elapsed().as_secs_f64(),
             message.len() as f64 / 1e6
         ));
+    }
+}
+
+/// Turns each published version's weights into what the runtime loads: the graph `trainer
+/// export` writes for them, compiled for the native engine (checked against tract for the first
+/// version only: the graph is the same for every version).
+struct RuntimeVersions {
+    policy: Policy,
+    metadata: runtime::PolicyMetadata,
+    task: String,
+    checked: bool,
+}
+
+impl RuntimeVersions {
+    fn new(
+        config: &Config,
+        obs: crate::obs_shape::ObsShape,
+        action_dim: usize,
+    ) -> Result<Self, TrainError> {
+        let mut spec = AgentSpec::from_config(config, obs, action_dim);
+        // What export writes: f32, channels first (the learner's bf16 keeps f32 master
+        // weights, which are what it publishes).
+        spec.precision = Precision::F32;
+        spec.mlp_precision = Precision::F32;
+        spec.channels_last = false;
+        let task = dmc::suite::get(&config.task)
+            .and_then(|def| dmc::Env::new(def, &crate::env::xml_dir()))
+            .map_err(crate::env::EnvError::from)?;
+        let metadata = policy_metadata(config, obs, task.action_spec(), 0, None);
+        Ok(RuntimeVersions {
+            policy: Policy::new(spec, Device::Cpu),
+            metadata,
+            task: config.task.clone(),
+            checked: false,
+        })
+    }
+
+    fn compile(
+        &mut self,
+        version: u64,
+        weights: &HostWeights,
+    ) -> Result<runtime::Policy, TrainError> {
+        self.policy.load_host_weights(weights)?;
+        let bytes = policy_model(&self.policy, &self.metadata)?.encode_to_vec();
+        let opts = runtime::LoadOptions {
+            verify: !self.checked,
+            ..runtime::LoadOptions::for_task(self.task.clone())
+        };
+        let policy =
+            runtime::Policy::load_bytes(&bytes, format!("policy version {version}"), &opts)?;
+        self.checked = true;
+        Ok(policy)
     }
 }

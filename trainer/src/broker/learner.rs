@@ -18,7 +18,7 @@ use super::weights::encode_weights;
 use super::wire::{decode_episode, EpisodeInfo, RunShape, PROTOCOL_VERSION};
 use crate::agent::HostWeights;
 use crate::replay::Episode;
-use crate::train::StopRequest;
+use acting::stop::StopRequest;
 
 /// How long the learner's heartbeat key lives without renewal; actors treat its absence as
 /// "learner not running".

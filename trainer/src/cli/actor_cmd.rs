@@ -20,7 +20,8 @@ pub struct ActorArgs {
     /// unreachable broker) before exiting.
     #[arg(long, default_value = "120", value_name = "SECONDS", value_parser = seconds, allow_negative_numbers = true)]
     learner_timeout: Seconds,
-    /// libtorch threads for the policy.
+    /// libtorch threads for turning each weights version into the runtime's graph (the policy
+    /// itself acts on the runtime's native engine, one thread).
     #[arg(long, default_value_t = 1, value_parser = super::bounded::count(1, super::bounded::MAX_THREADS))]
     threads: usize,
     /// Seconds between looks for newer weights within an episode (also fetched between

@@ -26,6 +26,15 @@ pub enum TrainError {
     /// libtorch failed.
     #[error("libtorch: {0}")]
     Torch(#[from] tch::TchError),
+    /// An actor on the runtime failed (its env, its policy version, or its episode).
+    #[error("acting: {0}")]
+    Acting(#[from] acting::ActError),
+    /// A policy version could not be exported for the runtime.
+    #[error("policy version for the runtime: {0}")]
+    Export(#[from] crate::export::ExportError),
+    /// The runtime refused a policy version.
+    #[error("runtime: {0}")]
+    Runtime(#[from] runtime::RuntimeError),
     /// The replay refused an episode.
     #[error(transparent)]
     Replay(#[from] ReplayError),

@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# Do actors on the runtime learn as libtorch's did? One state run of cartpole_balance (12k
+# frames, batch 128, hidden 256, evaluation every 2k frames over 5 episodes) twice with the same
+# seed: the learner with `--actors 0 --broker URL` and two `trainer actor` processes (the acting
+# core on the runtime's native engine), and the learner with `--actors 2` (two in-process
+# actor threads acting with libtorch). Prints both evaluation curves (frame, return) and the wall
+# times. Starts its own redis-server on a free loopback port. Not CI: minutes.
+#
+# Environment: TRAINER (target/release/trainer), SEED (1), WORK (a temporary directory).
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+trainer=${TRAINER:-target/release/trainer}
+seed=${SEED:-1}
+work=${WORK:-$(mktemp -d /tmp/d3rq-runtime-actors.XXXXXX)}
+port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
+redis-server --port "$port" --bind 127.0.0.1 --save "" --appendonly no --dir "$work" >/dev/null &
+redis_pid=$!
+trap 'kill $redis_pid 2>/dev/null; kill $(jobs -p) 2>/dev/null || true' EXIT
+url="redis://127.0.0.1:$port/0"
+for _ in $(seq 100); do redis-cli -p "$port" ping >/dev/null 2>&1 && break; sleep 0.1; done
+common=(--task cartpole_balance --obs state --frames 12000 --seed "$seed" --no-progress
+        --set eval_every_frames=2000 --set eval_episodes=5 --set save_gif=false
+        --set batch_size=128 --set hidden_dim=256)
+curve() { awk -F, 'NR>1 {printf "%s:%.0f ", $1, $2} END {print ""}' "$1/eval.csv"; }
+
+start=$(date +%s.%N)
+"$trainer" train "${common[@]}" --actors 0 --broker "$url" --runs-dir "$work/runtime" \
+  >"$work/runtime.out" 2>"$work/runtime.log" &
+learner=$!
+"$trainer" actor --broker "$url" 2>"$work/actor1.log" >/dev/null &
+a1=$!
+"$trainer" actor --broker "$url" 2>"$work/actor2.log" >/dev/null &
+a2=$!
+wait $learner
+runtime_wall=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN {print b - a}')
+wait $a1 $a2 || true
+runtime_dir=$(tail -1 "$work/runtime.out")
+
+start=$(date +%s.%N)
+libtorch_dir=$("$trainer" train "${common[@]}" --actors 2 --runs-dir "$work/libtorch" 2>"$work/libtorch.log" | tail -1)
+libtorch_wall=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN {print b - a}')
+
+echo "seed $seed; evaluation return by frame (5 episodes each)"
+printf "2 runtime actors (remote, --actors 0 --broker), %.0f s: %s\n" "$runtime_wall" "$(curve "$runtime_dir")"
+printf "2 libtorch actor threads (--actors 2), %.0f s: %s\n" "$libtorch_wall" "$(curve "$libtorch_dir")"
+rm -rf "$work"
