@@ -21,7 +21,7 @@ for _ in $(seq 100); do redis-cli -p "$port" ping >/dev/null 2>&1 && break; slee
 common=(--task cartpole_balance --obs state --frames 12000 --seed "$seed" --no-progress
         --set eval_every_frames=2000 --set eval_episodes=5 --set save_gif=false
         --set batch_size=128 --set hidden_dim=256)
-curve() { awk -F, 'NR>1 {printf "%s:%.0f ", $1, $2} END {print ""}' "$1/eval.csv"; }
+curve() { awk -F, 'NR>1 {printf "%s:%.0f ", $1, $4} END {print ""}' "$1/eval.csv"; }  # frame:episode_return
 
 start=$(date +%s.%N)
 "$trainer" train "${common[@]}" --actors 0 --broker "$url" --runs-dir "$work/runtime" \
