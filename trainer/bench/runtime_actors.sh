@@ -6,11 +6,13 @@
 # actor threads acting with libtorch). Prints both evaluation curves (frame, return) and the wall
 # times. Starts its own redis-server on a free loopback port. Not CI: minutes.
 #
-# Environment: TRAINER (target/release/trainer), SEED (1), WORK (a temporary directory).
+# Environment: TRAINER (target/release/trainer), SEED (1), WEIGHTS_EVERY (the actors' --weights-every,
+# 1 s), WORK (a temporary directory).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 trainer=${TRAINER:-target/release/trainer}
 seed=${SEED:-1}
+weights_every=${WEIGHTS_EVERY:-1}
 work=${WORK:-$(mktemp -d /tmp/d3rq-runtime-actors.XXXXXX)}
 port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
 redis-server --port "$port" --bind 127.0.0.1 --save "" --appendonly no --dir "$work" >/dev/null &
@@ -27,9 +29,9 @@ start=$(date +%s.%N)
 "$trainer" train "${common[@]}" --actors 0 --broker "$url" --runs-dir "$work/runtime" \
   >"$work/runtime.out" 2>"$work/runtime.log" &
 learner=$!
-"$trainer" actor --broker "$url" 2>"$work/actor1.log" >/dev/null &
+"$trainer" actor --broker "$url" --weights-every "$weights_every" 2>"$work/actor1.log" >/dev/null &
 a1=$!
-"$trainer" actor --broker "$url" 2>"$work/actor2.log" >/dev/null &
+"$trainer" actor --broker "$url" --weights-every "$weights_every" 2>"$work/actor2.log" >/dev/null &
 a2=$!
 wait $learner
 runtime_wall=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN {print b - a}')
