@@ -7,13 +7,13 @@ mod common;
 
 use acting::explore::explore;
 use acting::{Actor, Exploration};
-use runtime::contract::{self, PolicyMetadata};
+use runtime::contract::PolicyMetadata;
 use runtime::EngineKind;
 use tch::Device;
 use trainer::agent::{AgentSpec, Policy};
 use trainer::config::{Config, Precision, UserLayers};
 use trainer::env::make_env;
-use trainer::export::export_policy;
+use trainer::export::{export_policy, policy_metadata};
 use trainer::rng::Rng;
 
 const TOLERANCE: f32 = 1e-5;
@@ -29,25 +29,12 @@ fn config(task: &str, obs: &str) -> Config {
 }
 
 fn metadata(config: &Config, policy: &Policy) -> PolicyMetadata {
-    let env = dmc::Env::new(
+    let task = dmc::Env::new(
         dmc::suite::get(&config.task).unwrap(),
         &trainer::env::xml_dir(),
     )
     .unwrap();
-    let spec = env.action_spec();
-    let (obs_kind, obs_shape, frame_stack) = policy.spec().obs.contract_form();
-    PolicyMetadata {
-        task: config.task.clone(),
-        obs_kind,
-        obs_shape,
-        frame_stack,
-        action_repeat: config.action_repeat as u32,
-        action_low: spec.minimum.iter().map(|&v| v as f32).collect(),
-        action_high: spec.maximum.iter().map(|&v| v as f32).collect(),
-        frames_trained: 0,
-        last_eval_return: None,
-        version: contract::PROJECT_VERSION.into(),
-    }
+    policy_metadata(config, policy.spec().obs, task.action_spec(), 0, None)
 }
 
 fn acts_as_libtorch(task: &str, obs: &str) {
