@@ -3,7 +3,7 @@
 //! panic, an abort or a hang (`fuzzkit::cli`; flags read from each subcommand's `--help`).
 //! `D3RQ_CLI_SEED` picks other random values.
 
-use fuzzkit::cli::{self, CaseEnd, CaseLimits, CliTarget};
+use fuzzkit::cli::{self, CaseLimits, CliTarget, Tally};
 use std::path::PathBuf;
 
 fn s(v: &[&str]) -> Vec<String> {
@@ -60,24 +60,15 @@ fn no_value_of_any_flag_panics_aborts_or_hangs() {
         ),
     ];
     let values = cli::values(seed, 3);
-    let mut broken = Vec::new();
-    let mut counts = (0, 0);
+    let mut tally = Tally::default();
     for t in &targets {
-        for case in cli::probe(t, &values, CaseLimits::default(), 2).unwrap() {
-            match case.end {
-                CaseEnd::Ok => counts.0 += 1,
-                CaseEnd::Refused(_) => counts.1 += 1,
-                CaseEnd::Broken(_) => broken.push(case),
-            }
-        }
+        tally.add(cli::probe(t, &values, CaseLimits::default(), 2).unwrap());
     }
-    eprintln!(
-        "{} cases: {} exit 0, {} refused, {} broken (seed {seed})",
-        counts.0 + counts.1 + broken.len(),
-        counts.0,
-        counts.1,
-        broken.len()
-    );
+    eprintln!("{}", tally.summary(seed, 0));
     let _ = std::fs::remove_dir_all(&dir);
-    assert!(broken.is_empty(), "{}", cli::findings(&bin, &broken));
+    assert!(
+        tally.broken.is_empty(),
+        "{}",
+        cli::findings(&bin, &tally.broken)
+    );
 }

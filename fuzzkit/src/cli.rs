@@ -325,6 +325,50 @@ pub fn run_cases(
     cases.into_iter().map(|(_, c)| c).collect()
 }
 
+/// What a property test saw: cases that exited 0, cases refused with an error, the broken
+/// ones, and every case's time (for the slowest few in the summary).
+#[derive(Debug, Default)]
+pub struct Tally {
+    /// Cases that exited 0.
+    pub ok: usize,
+    /// Cases that exited with a clear error.
+    pub refused: usize,
+    /// The findings.
+    pub broken: Vec<Case>,
+    times: Vec<(Duration, String)>,
+}
+
+impl Tally {
+    /// Counts `cases`.
+    pub fn add(&mut self, cases: Vec<Case>) {
+        for case in cases {
+            self.times.push((case.elapsed, case.args.join(" ")));
+            match case.end {
+                CaseEnd::Ok => self.ok += 1,
+                CaseEnd::Refused(_) => self.refused += 1,
+                CaseEnd::Broken(_) => self.broken.push(case),
+            }
+        }
+    }
+
+    /// The counts and the `slowest` slowest cases, one line each.
+    pub fn summary(&self, seed: u64, slowest: usize) -> String {
+        let mut lines = vec![format!(
+            "{} cases: {} exit 0, {} refused, {} broken (seed {seed})",
+            self.ok + self.refused + self.broken.len(),
+            self.ok,
+            self.refused,
+            self.broken.len()
+        )];
+        let mut times = self.times.clone();
+        times.sort();
+        for (t, args) in times.iter().rev().take(slowest) {
+            lines.push(format!("  {:.2} s  {args}", t.as_secs_f64()));
+        }
+        lines.join("\n")
+    }
+}
+
 /// A one-line-per-case summary of the broken cases (empty when none).
 pub fn findings(bin: &Path, cases: &[Case]) -> String {
     cases

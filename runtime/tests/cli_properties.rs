@@ -5,7 +5,7 @@
 
 mod common;
 
-use fuzzkit::cli::{self, CaseEnd, CaseLimits, CliTarget};
+use fuzzkit::cli::{self, CaseLimits, CliTarget, Tally};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -65,9 +65,7 @@ fn no_value_of_any_flag_panics_aborts_or_hangs() {
         timeout: Duration::from_secs(60),
         ..CaseLimits::default()
     };
-    let mut broken = Vec::new();
-    let mut counts = (0, 0);
-    let mut slowest: Vec<(Duration, String)> = Vec::new();
+    let mut tally = Tally::default();
     for t in &targets {
         let flags = cli::value_flags(t).unwrap();
         assert!(
@@ -75,25 +73,12 @@ fn no_value_of_any_flag_panics_aborts_or_hangs() {
             "{}: flags read from --help: {flags:?}",
             t.subcommand[0]
         );
-        for case in cli::probe(t, &values, limits, 2).unwrap() {
-            slowest.push((case.elapsed, case.args.join(" ")));
-            match case.end {
-                CaseEnd::Ok => counts.0 += 1,
-                CaseEnd::Refused(_) => counts.1 += 1,
-                CaseEnd::Broken(_) => broken.push(case),
-            }
-        }
+        tally.add(cli::probe(t, &values, limits, 2).unwrap());
     }
-    eprintln!(
-        "{} cases: {} exit 0, {} refused, {} broken (seed {seed})",
-        counts.0 + counts.1 + broken.len(),
-        counts.0,
-        counts.1,
-        broken.len()
+    eprintln!("{}", tally.summary(seed, 8));
+    assert!(
+        tally.broken.is_empty(),
+        "{}",
+        cli::findings(&bin, &tally.broken)
     );
-    slowest.sort();
-    for (t, args) in slowest.iter().rev().take(8) {
-        eprintln!("  {:.2} s  {args}", t.as_secs_f64());
-    }
-    assert!(broken.is_empty(), "{}", cli::findings(&bin, &broken));
 }

@@ -11,7 +11,7 @@ use runtime::contract::PolicyMetadata;
 use runtime::EngineKind;
 use tch::Device;
 use trainer::agent::{AgentSpec, Policy};
-use trainer::config::{Config, Precision, UserLayers};
+use trainer::config::{Config, UserLayers};
 use trainer::env::make_env;
 use trainer::export::{export_policy, policy_metadata};
 use trainer::rng::Rng;
@@ -40,10 +40,7 @@ fn metadata(config: &Config, policy: &Policy) -> PolicyMetadata {
 fn acts_as_libtorch(task: &str, obs: &str) {
     let config = config(task, obs);
     let env = make_env(&config, false).unwrap();
-    let mut spec = AgentSpec::from_config(&config, env.obs_shape(), env.action_dim());
-    spec.precision = Precision::F32;
-    spec.mlp_precision = Precision::F32;
-    spec.channels_last = false;
+    let spec = AgentSpec::from_config(&config, env.obs_shape(), env.action_dim()).exported();
     tch::manual_seed(5);
     let policy = Policy::new(spec, Device::Cpu);
     policy.spread_weights();

@@ -8,42 +8,12 @@
 mod common;
 
 use common::redis_server::RedisServer;
-use fuzzkit::cli::{self, Case, CaseEnd, CaseLimits, CliTarget};
+use fuzzkit::cli::{self, CaseEnd, CaseLimits, CliTarget, Tally};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 fn s(v: &[&str]) -> Vec<String> {
     v.iter().map(|x| x.to_string()).collect()
-}
-
-/// A state run of 1000 frames on cartpole_balance (about 2 s): what every `train` case
-/// changes one value of.
-fn tiny_train(runs: &Path) -> Vec<String> {
-    let mut args = s(&[
-        "--task",
-        "cartpole_balance",
-        "--obs",
-        "state",
-        "--no-progress",
-        "--threads",
-        "1",
-        "--frames",
-        "1000",
-        "--runs-dir",
-    ]);
-    args.push(runs.display().to_string());
-    for set in [
-        "seed_frames=500",
-        "eval_every_frames=1000",
-        "eval_episodes=1",
-        "batch_size=32",
-        "hidden_dim=64",
-        "save_gif=false",
-        "checkpoint_every_frames=1000",
-    ] {
-        args.extend(s(&["--set", set]));
-    }
-    args
 }
 
 /// The numeric keys of the resolved configuration (`key = 12`, `key = 0.5`), from `trainer
@@ -67,27 +37,6 @@ fn numeric_config_keys(bin: &Path) -> Vec<String> {
         .collect()
 }
 
-#[derive(Default)]
-struct Tally {
-    ok: usize,
-    refused: usize,
-    broken: Vec<Case>,
-    slowest: Vec<(Duration, String)>,
-}
-
-impl Tally {
-    fn add(&mut self, cases: Vec<Case>) {
-        for case in cases {
-            self.slowest.push((case.elapsed, case.args.join(" ")));
-            match case.end {
-                CaseEnd::Ok => self.ok += 1,
-                CaseEnd::Refused(_) => self.refused += 1,
-                CaseEnd::Broken(_) => self.broken.push(case),
-            }
-        }
-    }
-}
-
 #[test]
 fn no_value_of_any_flag_or_setting_panics_aborts_or_hangs() {
     let seed: u64 = std::env::var("D3RQ_CLI_SEED")
@@ -101,8 +50,7 @@ fn no_value_of_any_flag_or_setting_panics_aborts_or_hangs() {
     let runs = dir.join("fixture");
     common::run_ok(
         common::trainer()
-            .arg("train")
-            .args(tiny_train(&runs))
+            .args(common::tiny_state_run(&runs, 1000))
             .env("OMP_WAIT_POLICY", "passive"),
     );
     let run = common::only_run(&runs, "cartpole_balance").expect("the fixture run");
@@ -127,7 +75,12 @@ fn no_value_of_any_flag_or_setting_panics_aborts_or_hangs() {
     // A path where every number is a valid file name: each case would run the whole command.
     let out_file = |flag: &'static str| (flag, "an output path: every number is a valid file name");
     let targets = [
-        target("train", tiny_train(&case_runs), &[path_flag]),
+        target(
+            "train",
+            // Without its first word, the subcommand the target names.
+            common::tiny_state_run(&case_runs, 1000)[1..].to_vec(),
+            &[path_flag],
+        ),
         target("config", vec![], &[]),
         target(
             "actor",
@@ -272,18 +225,7 @@ fn no_value_of_any_flag_or_setting_panics_aborts_or_hangs() {
         started.elapsed().as_secs_f64()
     );
     tally.add(train_cases);
-    eprintln!(
-        "{} cases: {} exit 0, {} refused, {} broken (seed {seed}; {} config keys)",
-        tally.ok + tally.refused + tally.broken.len(),
-        tally.ok,
-        tally.refused,
-        tally.broken.len(),
-        keys.len()
-    );
-    tally.slowest.sort();
-    for (t, args) in tally.slowest.iter().rev().take(8) {
-        eprintln!("  {:.2} s  {args}", t.as_secs_f64());
-    }
+    eprintln!("{} ({} config keys)", tally.summary(seed, 8), keys.len());
     assert!(
         tally.broken.is_empty(),
         "{}",

@@ -31,36 +31,6 @@ fn fails(args: &[&str]) -> String {
     text
 }
 
-fn tiny_run_args(runs: &Path, frames: u64) -> Vec<String> {
-    let mut args: Vec<String> = [
-        "train",
-        "--task",
-        "cartpole_balance",
-        "--obs",
-        "state",
-        "--no-progress",
-        "--threads",
-        "1",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    args.extend(["--frames".into(), frames.to_string()]);
-    args.extend(["--runs-dir".into(), runs.display().to_string()]);
-    for set in [
-        "seed_frames=500",
-        "eval_every_frames=1000",
-        "eval_episodes=1",
-        "batch_size=32",
-        "hidden_dim=64",
-        "save_gif=false",
-        "checkpoint_every_frames=1000",
-    ] {
-        args.extend(["--set".into(), set.into()]);
-    }
-    args
-}
-
 /// A finished 1000-frame cartpole_balance state run (under 2 s), shared by the tests that only
 /// read it or resume it; made once per test binary.
 fn fixture_run() -> &'static Path {
@@ -68,7 +38,7 @@ fn fixture_run() -> &'static Path {
     RUN.get_or_init(|| {
         let runs = std::env::temp_dir().join(format!("d3rq-reliability-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&runs);
-        let out = run_ok(trainer().args(tiny_run_args(&runs, 1000)));
+        let out = run_ok(trainer().args(common::tiny_state_run(&runs, 1000)));
         common::run_dir_of(&out)
     })
 }
@@ -274,7 +244,7 @@ fn resume_with_another_task_names_both_tasks() {
 #[test]
 fn a_second_trainer_on_a_run_directory_is_refused_naming_the_first() {
     let runs = scratch("run-lock");
-    let out = run_ok(trainer().args(tiny_run_args(&runs, 1000)));
+    let out = run_ok(trainer().args(common::tiny_state_run(&runs, 1000)));
     let run = common::run_dir_of(&out);
     // A lock file left by a process that is gone blocks nothing.
     std::fs::write(run.join(".lock"), "pid 999999\n").unwrap();

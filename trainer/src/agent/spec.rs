@@ -37,6 +37,18 @@ pub struct AgentSpec {
 }
 
 impl AgentSpec {
+    /// This spec as the exported graph computes it: f32 and channels first whatever the
+    /// training precision (bf16 compute keeps f32 master weights, which are what checkpoints
+    /// hold and the learner publishes).
+    pub fn exported(self) -> Self {
+        AgentSpec {
+            precision: Precision::F32,
+            mlp_precision: Precision::F32,
+            channels_last: false,
+            ..self
+        }
+    }
+
     /// The spec of `config` for an environment with these observations and actions.
     pub fn from_config(config: &Config, obs: ObsShape, action_dim: usize) -> Self {
         debug_assert_eq!(

@@ -20,7 +20,7 @@ use super::link::{Link, Watch, WAIT_REPORT_EVERY};
 use super::weights::decode_weights;
 use super::wire::{encode_episode, EpisodeInfo, RunShape, PROTOCOL_VERSION};
 use crate::agent::{AgentSpec, HostWeights, Policy};
-use crate::config::{Config, Precision};
+use crate::config::Config;
 use crate::env::make_env;
 use crate::export::{policy_metadata, policy_model};
 use crate::rng::Rng;
@@ -433,12 +433,7 @@ impl RuntimeVersions {
         obs: crate::obs_shape::ObsShape,
         action_dim: usize,
     ) -> Result<Self, TrainError> {
-        let mut spec = AgentSpec::from_config(config, obs, action_dim);
-        // What export writes: f32, channels first (the learner's bf16 keeps f32 master
-        // weights, which are what it publishes).
-        spec.precision = Precision::F32;
-        spec.mlp_precision = Precision::F32;
-        spec.channels_last = false;
+        let spec = AgentSpec::from_config(config, obs, action_dim).exported();
         let task = dmc::suite::get(&config.task)
             .and_then(|def| dmc::Env::new(def, &crate::env::xml_dir()))
             .map_err(crate::env::EnvError::from)?;

@@ -213,11 +213,7 @@ struct VersionCost {
 fn version_cost(config: &Config) -> Result<VersionCost> {
     const REPS: usize = 5;
     let env = make_env(config, false)?;
-    let mut spec = AgentSpec::from_config(config, env.obs_shape(), env.action_dim());
-    // What export writes: f32, channels first.
-    spec.precision = trainer::config::Precision::F32;
-    spec.mlp_precision = trainer::config::Precision::F32;
-    spec.channels_last = false;
+    let spec = AgentSpec::from_config(config, env.obs_shape(), env.action_dim()).exported();
     let mut policy = Policy::new(spec, tch::Device::Cpu);
     let task = dmc::Env::new(dmc::suite::get(&config.task)?, &trainer::env::xml_dir())?;
     let metadata = policy_metadata(config, env.obs_shape(), task.action_spec(), 0, None);

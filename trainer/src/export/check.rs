@@ -102,11 +102,7 @@ fn f32_cpu_twin(policy: &Policy) -> Result<Option<Policy>, tch::TchError> {
     if !needs_twin {
         return Ok(None);
     }
-    let mut spec = *spec;
-    spec.precision = Precision::F32;
-    spec.mlp_precision = Precision::F32;
-    spec.channels_last = false;
-    let mut p = Policy::new(spec, Device::Cpu);
+    let mut p = Policy::new(spec.exported(), Device::Cpu);
     p.load_host_weights(&policy.host_weights()?)?;
     Ok(Some(p))
 }

@@ -10,7 +10,7 @@ use tch::{Device, Tensor};
 use super::error::ExportError;
 use crate::agent::{AgentSpec, Policy};
 use crate::checkpoint::{self, Checkpoint, CHECKPOINT_FILE};
-use crate::config::{Config, Precision};
+use crate::config::Config;
 use crate::csv_log::CsvLog;
 use crate::obs_shape::ObsShape;
 use crate::run_dir::EVAL_CSV;
@@ -87,12 +87,7 @@ pub fn load_source(
     let env = dmc::Env::new(def, &crate::env::xml_dir())?;
     let bounds = env.action_spec();
     let obs = crate::env::obs_shape_of(&config, &env);
-    let mut spec = AgentSpec::from_config(&config, obs, bounds.len());
-    // The exported graph is f32 whatever the training precision (bf16 compute keeps f32
-    // master weights, which are what the checkpoint holds).
-    spec.precision = Precision::F32;
-    spec.mlp_precision = Precision::F32;
-    spec.channels_last = false;
+    let spec = AgentSpec::from_config(&config, obs, bounds.len()).exported();
     let mut policy = Policy::new(spec, Device::Cpu);
     copy_policy_weights(&mut policy, &ckpt, &path, &config)?;
 

@@ -110,3 +110,35 @@ pub fn column(header: &[String], rows: &[Vec<String>], name: &str) -> Vec<f64> {
         .map(|r| r[i].parse().unwrap_or(f64::NAN))
         .collect()
 }
+
+/// `train` of a state cartpole_balance run of `frames` frames with small networks (1000
+/// frames: under 2 s), written to `runs`: the run the CLI tests start from.
+pub fn tiny_state_run(runs: &Path, frames: u64) -> Vec<String> {
+    let mut args: Vec<String> = [
+        "train",
+        "--task",
+        "cartpole_balance",
+        "--obs",
+        "state",
+        "--no-progress",
+        "--threads",
+        "1",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    args.extend(["--frames".into(), frames.to_string()]);
+    args.extend(["--runs-dir".into(), runs.display().to_string()]);
+    for set in [
+        "seed_frames=500",
+        "eval_every_frames=1000",
+        "eval_episodes=1",
+        "batch_size=32",
+        "hidden_dim=64",
+        "save_gif=false",
+        "checkpoint_every_frames=1000",
+    ] {
+        args.extend(["--set".into(), set.into()]);
+    }
+    args
+}
