@@ -85,7 +85,7 @@ pub enum BrokerError {
     /// The learner stopped publishing its heartbeat.
     #[error(
         "the learner of run {run} has not been seen for {:.0} s (its heartbeat key expired); \
-         start `trainer actor` again once the learner runs (`trainer train --resume RUN_DIR --broker URL`)",
+         start `actor` again once the learner runs (`trainer train --resume RUN_DIR --broker URL`)",
         waited.as_secs_f64()
     )]
     LearnerGone {
@@ -105,7 +105,7 @@ pub enum WireError {
     /// Not one of our messages.
     #[error("not a d3rq {what} message (bad magic)")]
     Magic {
-        /// Episode or weights.
+        /// Episode or policy.
         what: &'static str,
     },
     /// Another protocol version.

@@ -1,8 +1,7 @@
 //! Where a run lives on the broker: every key of a run starts with `d3rq:run:{id}:`, so runs
 //! share a server without reading each other's data.
 
-/// The id of the run most recently started on this broker (what `trainer actor` joins by
-/// default).
+/// The id of the run most recently started on this broker (what `actor` joins by default).
 pub const CURRENT_RUN: &str = "d3rq:current";
 
 /// The ids of every run started on this broker.
@@ -26,7 +25,7 @@ impl RunKeys {
         format!("{}{name}", self.prefix)
     }
 
-    /// Hash: protocol version, config TOML, task, observation layout, action dim, state.
+    /// Hash: protocol version, config TOML, actor setup (JSON), state.
     pub fn meta(&self) -> String {
         self.key("meta")
     }
@@ -36,9 +35,9 @@ impl RunKeys {
         self.key("alive")
     }
 
-    /// Hash: `version` and `blob` of the newest policy weights.
-    pub fn weights(&self) -> String {
-        self.key("weights")
+    /// Hash: `version` and `blob` of the newest policy version (its exported ONNX, framed).
+    pub fn policy(&self) -> String {
+        self.key("policy")
     }
 
     /// Hash: `steps` (all actors' steps the learner took in), `remote` (of those, the steps of
@@ -68,8 +67,10 @@ impl RunKeys {
 pub mod meta {
     /// Protocol version (decimal).
     pub const PROTOCOL: &str = "protocol";
-    /// The run's resolved config as TOML.
+    /// The run's resolved config as TOML (for people: actors read [`ACTOR`]).
     pub const CONFIG: &str = "config";
+    /// What actors build and act with, as JSON (`crate::setup::ActorSetup`).
+    pub const ACTOR: &str = "actor";
     /// `running` or `finished`.
     pub const STATE: &str = "state";
     /// Value of [`STATE`] once the learner reached its frames.

@@ -9,10 +9,11 @@ use serde::{Deserialize, Serialize};
 use crate::error::WireError;
 use acting::episode::Episode;
 
-/// Version of the episode and weights formats and of the key layout; actors and learner must
-/// speak the same one. 2: the header's observation layout is [`ObsShape`]'s form
-/// (`{"Pixels": {…}}`; 1 wrote `{"kind": "pixels", …}`).
-pub const PROTOCOL_VERSION: u32 = 2;
+/// Version of the episode and policy formats and of the key layout; actors and learner must
+/// speak the same one. 3: policy versions are exported ONNX (key `policy`; 2 published raw
+/// weights under `weights`) and the run's description holds the actors' setup (`actor`).
+/// 2: the header's observation layout is [`ObsShape`]'s form (1 wrote `{"kind": "pixels", …}`).
+pub const PROTOCOL_VERSION: u32 = 3;
 
 const EPISODE_MAGIC: &[u8; 8] = b"D3RQEPI\0";
 
@@ -51,8 +52,8 @@ pub struct EpisodeInfo {
     pub episode_return: f64,
     /// Seconds the actor spent on it.
     pub seconds: f64,
-    /// Version of the weights that acted (0: uniform seed actions only).
-    pub weights_version: u64,
+    /// Version of the policy that acted (0: uniform seed actions only).
+    pub policy_version: u64,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -299,7 +300,7 @@ mod tests {
             seq: 5,
             episode_return: 1.5,
             seconds: 2.0,
-            weights_version: 4,
+            policy_version: 4,
         }
     }
 

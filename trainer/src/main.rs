@@ -24,9 +24,13 @@ struct Cli {
 enum Command {
     /// Train D3rQ (or `--critic scalar`: DrQ-v2) on a DMC task; `--resume RUN_DIR` continues.
     Train(cli::train_cmd::TrainArgs),
-    /// Act for a run whose learner trains with `--broker URL`, from any machine that reaches
-    /// the broker: the run's config, task and weights come from there.
-    Actor(cli::actor_cmd::ActorArgs),
+    /// Moved: the remote actor is its own binary, `actor --broker URL`, with no libtorch.
+    #[command(hide = true)]
+    Actor {
+        /// Whatever was given, repeated in the message.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
     /// Print the resolved configuration (defaults, overlays, file, --set, flags) as TOML.
     Config(ConfigArgs),
     /// Time one full update (batch 256, pixels by default) per compute variant, optionally
@@ -102,7 +106,12 @@ fn main() -> Result<()> {
 fn dispatch(command: Command) -> Result<()> {
     match command {
         Command::Train(args) => cli::train_cmd::run(args)?,
-        Command::Actor(args) => cli::actor_cmd::run(args)?,
+        Command::Actor { args } => anyhow::bail!(
+            "the remote actor is its own binary now, with no libtorch: `actor {}` (build it \
+             with `cargo build --release -p actor`: target/release/actor; trainer/README, \
+             \"On many machines\")",
+            args.join(" ")
+        ),
         Command::Config(args) => {
             let config = Config::resolve(&args.layers())?;
             print!("{}", config.to_toml());

@@ -1,5 +1,5 @@
 //! Remote actors through a real Redis (`redis-server` started by each test on a free loopback
-//! port): frames arrive byte-identical, a learner and two `trainer actor` processes survive a
+//! port): frames arrive byte-identical, a learner and two `actor` processes survive a
 //! killed actor, a late one and a broker restart, and actors leave cleanly when the learner is
 //! gone or the password is wrong.
 
@@ -12,8 +12,8 @@ use std::time::{Duration, Instant};
 use common::redis_server::RedisServer;
 use common::{column, read_csv, scratch, trainer};
 use toml::Table;
-use trainer::broker::actor::REMOTE_SEED_STREAMS;
-use trainer::broker::{LearnerBroker, RunShape};
+use trainer::broker::setup::REMOTE_SEED_STREAMS;
+use trainer::broker::{run_description, LearnerBroker, RunShape};
 use trainer::config::{Config, UserLayers};
 use trainer::env::make_env;
 use trainer::replay::ObsRef;
@@ -29,13 +29,13 @@ fn config(sets: &[&str]) -> Config {
 }
 
 fn actor(url: &str, log: &Path, extra: &[&str]) -> Child {
-    trainer()
-        .args(["actor", "--broker", url, "--learner-timeout", "60"])
+    common::actor()
+        .args(["--broker", url, "--learner-timeout", "60"])
         .args(extra)
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(log).unwrap())
         .spawn()
-        .expect("trainer actor starts")
+        .expect("the actor starts")
 }
 
 fn wait_exit(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
@@ -69,7 +69,13 @@ fn pixel_frames_arrive_byte_identical() {
         action_dim: env.action_dim(),
     };
     drop(env);
-    let mut learner = LearnerBroker::open(&server.url(), shape, config.to_toml(), None).unwrap();
+    let mut learner = LearnerBroker::open(
+        &server.url(),
+        shape,
+        run_description(&config).unwrap(),
+        None,
+    )
+    .unwrap();
     // Seed phase: the actor acts uniformly at random and needs no weights.
     learner.publish_limits(0, u64::MAX).unwrap();
     let dir = scratch("broker-pixels");
@@ -134,12 +140,18 @@ fn actors_leave_when_the_learner_is_gone_and_a_wrong_password_is_refused() {
         layout: trainer::obs_shape::ObsShape::State { dim: 5 },
         action_dim: 1,
     };
-    let mut learner = LearnerBroker::open(&server.url(), shape, config.to_toml(), None).unwrap();
+    let mut learner = LearnerBroker::open(
+        &server.url(),
+        shape,
+        run_description(&config).unwrap(),
+        None,
+    )
+    .unwrap();
     learner.publish_limits(0, 0).unwrap(); // the actor must wait
     let dir = scratch("broker-gone");
     let log = dir.join("actor.log");
-    let mut child = trainer()
-        .args(["actor", "--broker", &server.url(), "--learner-timeout", "1"])
+    let mut child = common::actor()
+        .args(["--broker", &server.url(), "--learner-timeout", "1"])
         .stderr(std::fs::File::create(&log).unwrap())
         .spawn()
         .unwrap();
@@ -174,8 +186,8 @@ fn actors_leave_when_the_learner_is_gone_and_a_wrong_password_is_refused() {
     );
 
     let wrong = server.url().replace("s3cret", "wrong");
-    let out = trainer()
-        .args(["actor", "--broker", &wrong, "--learner-timeout", "5"])
+    let out = common::actor()
+        .args(["--broker", &wrong, "--learner-timeout", "5"])
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&out.stderr);

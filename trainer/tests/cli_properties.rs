@@ -83,11 +83,6 @@ fn no_value_of_any_flag_or_setting_panics_aborts_or_hangs() {
         ),
         target("config", vec![], &[]),
         target(
-            "actor",
-            s(&["--broker", &redis.url(), "--learner-timeout", "0.5"]),
-            &[],
-        ),
-        target(
             "export",
             s(&[
                 "--run",

@@ -1,6 +1,6 @@
 //! Fuzzing what the trainer reads from outside: checkpoint and saved-replay files (the
 //! container, its JSON metadata and the arrays or libtorch blob behind it) and the broker's
-//! episode and weights messages. Each mutant must load or be refused with an error — never a
+//! episode and policy-version messages. Each mutant must load or be refused with an error — never a
 //! panic, an abort, a hang, or an allocation of what a file merely declares. Structure-aware
 //! mutants change the JSON metadata or the payload and then fix the lengths and CRCs, so they
 //! get past the integrity checks to the parsers behind them. ≈ 20 s per target here; hours by
@@ -12,8 +12,7 @@ use std::path::Path;
 use trainer::obs_shape::ObsShape;
 
 use fuzzkit::{Campaign, CappedAlloc, Mutator, Outcome};
-use trainer::agent::HostWeights;
-use trainer::broker::weights::{decode_weights, encode_weights};
+use trainer::broker::policy::{decode_policy, encode_policy};
 use trainer::broker::wire::{decode_episode, encode_episode, EpisodeInfo, RunShape};
 use trainer::checkpoint::{self, Counters, TrainState};
 use trainer::container::HEADER_LEN;
@@ -200,25 +199,20 @@ fn broker_message_mutants_decode_or_are_refused() {
         seq: 3,
         episode_return: 12.5,
         seconds: 0.5,
-        weights_version: 4,
+        policy_version: 4,
     };
-    let weights = HostWeights {
-        tensors: vec![
-            ("w".into(), vec![2, 3], vec![0.5; 6]),
-            ("b".into(), vec![3], vec![0.1; 3]),
-        ],
-    };
+    let onnx: Vec<u8> = (0..200u32).map(|i| (i * 31 % 256) as u8).collect();
     let corpus = vec![
         encode_episode(&shape(PIX), &episode(PIX, 12, 9), info.clone()),
         encode_episode(&shape(STATE), &episode(STATE, 12, 9), info),
-        encode_weights(5, &weights),
+        encode_policy(5, &onnx),
     ];
     let report = Campaign::new("broker-messages", 20).allocator(&ALLOC).run(
         &corpus,
         Some(&mutate_message),
         |bytes| {
-            if bytes.starts_with(b"D3RQWTS\0") {
-                return Outcome::of(decode_weights(bytes));
+            if bytes.starts_with(b"D3RQPOL\0") {
+                return Outcome::of(decode_policy(bytes));
             }
             let pix = decode_episode(&shape(PIX), bytes);
             if pix.is_ok() {

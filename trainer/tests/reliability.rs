@@ -20,11 +20,20 @@ fn stderr(out: &Output) -> String {
 
 /// Runs `trainer args`, expecting it to fail; returns its stderr.
 fn fails(args: &[&str]) -> String {
-    let out = trainer()
+    fails_in(trainer(), args)
+}
+
+/// [`fails`] for the `actor` binary.
+fn actor_fails(args: &[&str]) -> String {
+    fails_in(common::actor(), args)
+}
+
+fn fails_in(mut bin: std::process::Command, args: &[&str]) -> String {
+    let out = bin
         .args(args)
         .env("RUST_BACKTRACE", "0")
         .output()
-        .expect("the trainer binary runs");
+        .expect("the binary runs");
     let text = stderr(&out);
     assert!(!out.status.success(), "{args:?} succeeded:\n{text}");
     assert!(!text.contains("panicked"), "{args:?} panicked:\n{text}");
@@ -103,7 +112,7 @@ fn free_port() -> u16 {
 fn duration_flags_and_values_out_of_range_are_refused_with_the_range() {
     let url = format!("redis://127.0.0.1:{}/0", free_port());
     for bad in ["1e30", "nan", "-1", "inf"] {
-        let e = fails(&["actor", "--broker", &url, "--learner-timeout", bad]);
+        let e = actor_fails(&["--broker", &url, "--learner-timeout", bad]);
         assert!(
             e.contains(&format!(
                 "{bad} is not a number of seconds from 0 to 604800"
@@ -111,7 +120,7 @@ fn duration_flags_and_values_out_of_range_are_refused_with_the_range() {
             "{bad}: {e}"
         );
     }
-    let e = fails(&["actor", "--broker", &url, "--weights-every", "1e300"]);
+    let e = actor_fails(&["--broker", &url, "--policy-every", "1e300"]);
     assert!(
         e.contains("1e300 is not a number of seconds from 0 to 604800"),
         "{e}"
@@ -327,7 +336,7 @@ fn a_port_that_is_not_redis_is_named() {
         }
     });
     let url = format!("redis://127.0.0.1:{port}/0");
-    let e = fails(&["actor", "--broker", &url, "--learner-timeout", "5"]);
+    let e = actor_fails(&["--broker", &url, "--learner-timeout", "5"]);
     assert!(
         e.contains(&format!(
             "127.0.0.1:{port} answers, but it is not a Redis server"
@@ -339,8 +348,7 @@ fn a_port_that_is_not_redis_is_named() {
 #[test]
 fn an_actor_given_an_unknown_run_id_says_it_was_not_found() {
     let server = RedisServer::start("unknown-run", None);
-    let e = fails(&[
-        "actor",
+    let e = actor_fails(&[
         "--broker",
         &server.url(),
         "--run",

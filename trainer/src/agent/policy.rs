@@ -196,9 +196,12 @@ impl Policy {
     }
 }
 
-/// Policy weights as plain host data, `(name, shape, values)` in [`Policy::named_weights`]
-/// order (defined with their wire format, in the `broker` crate).
-pub use ::broker::weights::HostWeights;
+/// Policy weights as plain host data (shareable between threads, unlike tensors).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HostWeights {
+    /// `(name, shape, values)`, in [`Policy::named_weights`] order.
+    pub tensors: Vec<(String, Vec<i64>, Vec<f32>)>,
+}
 
 impl Policy {
     /// Gives every parameter of a fresh (orthogonally initialised) policy an effect on its

@@ -1,14 +1,26 @@
-//! Scale-out through Redis (DESIGN.md, "Scale-out"): remote actors on any machine feed one
-//! learner. The wire itself (link, keys, message formats) is the `broker` crate, re-exported
-//! here; this module holds the learner's side ([`learner`]) and `trainer actor` ([`actor`]).
+//! Scale-out through Redis (DESIGN.md, "Scale-out"): remote actors (the `actor` binary) on any
+//! machine feed one learner. The wire and the learner's side of it are the `broker` crate,
+//! re-exported here for the trainer's paths.
 
-pub use ::broker::{error, keys, link, weights, wire};
-
-pub mod actor;
-pub mod learner;
+pub use ::broker::{error, keys, learner, link, policy, send, setup, wire};
 
 pub use ::broker::{
-    decode_episode, encode_episode, BrokerError, EpisodeInfo, RunShape, WireError, PROTOCOL_VERSION,
+    decode_episode, encode_episode, ActorSetup, BrokerCursor, BrokerError, EpisodeInfo,
+    LearnerBroker, Received, RunDescription, RunShape, WireError, PROTOCOL_VERSION,
 };
-pub use actor::{run_actor, ActorOptions, ActorSummary};
-pub use learner::{BrokerCursor, LearnerBroker, Received};
+
+use crate::config::{Config, ConfigError};
+use crate::env::env_spec;
+
+/// What the learner of `config` tells the broker about its run: the config, and what its
+/// actors build and act with.
+pub fn run_description(config: &Config) -> Result<RunDescription, ConfigError> {
+    let exploration = acting::Exploration {
+        schedule: config.schedule()?,
+        seed_steps: config.seed_steps(),
+    };
+    Ok(RunDescription {
+        config_toml: config.to_toml(),
+        actor: ActorSetup::new(&env_spec(config), &exploration, config.seed),
+    })
+}

@@ -10,15 +10,17 @@ use anyhow::{Context, Result};
 use clap::Args;
 
 use trainer::agent::{AgentSpec, Policy};
-use trainer::broker::actor::send_episode;
 use trainer::broker::keys::RunKeys;
 use trainer::broker::link::Link;
-use trainer::broker::weights::{decode_weights, encode_weights};
+use trainer::broker::policy::{decode_policy, encode_policy};
+use trainer::broker::send::send_episode;
 use trainer::broker::wire::raw_len;
-use trainer::broker::{decode_episode, encode_episode, EpisodeInfo, LearnerBroker, RunShape};
+use trainer::broker::{
+    decode_episode, encode_episode, run_description, EpisodeInfo, LearnerBroker, RunShape,
+};
 use trainer::config::{Config, UserLayers};
 use trainer::env::make_env;
-use trainer::export::{policy_metadata, policy_model};
+use trainer::export::PolicyVersions;
 use trainer::replay::{Episode, Replay};
 use trainer::rng::Rng;
 
@@ -58,7 +60,7 @@ struct Measured {
     episodes_per_s: f64,
     ingest_ms: f64,
     action_repeat: usize,
-    weights_mb: f64,
+    policy_mb: f64,
 }
 
 fn record(config: &Config, n: usize) -> Result<(RunShape, Vec<Episode>)> {
@@ -97,12 +99,14 @@ fn measure(args: &BenchBrokerArgs, obs: &str) -> Result<Measured> {
         flags: Default::default(),
     })?;
     let (shape, episodes) = record(&config, args.episodes.max(1))?;
-    // What one weights fetch moves: the policy (encoder + actor) of this agent.
-    let weights_mb = {
+    // What one policy fetch moves: the exported policy (encoder + actor) of this agent.
+    let policy_mb = {
         let env = make_env(&config, false)?;
         let spec = AgentSpec::from_config(&config, env.obs_shape(), env.action_dim());
         let policy = Policy::new(spec, tch::Device::Cpu);
-        encode_weights(1, &policy.host_weights()?).len() as f64 / 1e6
+        let onnx =
+            PolicyVersions::new(&config, env.obs_shape())?.onnx(&policy.host_weights()?, 0)?;
+        encode_policy(1, &onnx).len() as f64 / 1e6
     };
     let info = |seq: u64| EpisodeInfo {
         actor: 1,
@@ -110,7 +114,7 @@ fn measure(args: &BenchBrokerArgs, obs: &str) -> Result<Measured> {
         seq,
         episode_return: 0.0,
         seconds: 0.0,
-        weights_version: 0,
+        policy_version: 0,
     };
     let mut encode = Vec::new();
     let mut decode = Vec::new();
@@ -129,7 +133,8 @@ fn measure(args: &BenchBrokerArgs, obs: &str) -> Result<Measured> {
     let wire = wire as f64 / episodes.len() as f64;
 
     // Through the broker: an actor's sends, a learner's reads into a replay.
-    let mut learner = LearnerBroker::open(&args.broker, shape.clone(), config.to_toml(), None)?;
+    let description = run_description(&config)?;
+    let mut learner = LearnerBroker::open(&args.broker, shape.clone(), description, None)?;
     let mut actor = Link::open(&args.broker, Duration::from_secs(10))?;
     let keys = RunKeys::new(&shape.run);
     let total = episodes.len() * args.repeat.max(1);
@@ -175,7 +180,7 @@ fn measure(args: &BenchBrokerArgs, obs: &str) -> Result<Measured> {
             .arg(keys.alive())
             .arg(keys.sent_steps())
             .arg(keys.next_actor())
-            .arg(keys.weights())
+            .arg(keys.policy())
             .arg(keys.limits())
             .query::<()>(c)
     })?;
@@ -189,34 +194,35 @@ fn measure(args: &BenchBrokerArgs, obs: &str) -> Result<Measured> {
         episodes_per_s: total as f64 / wall,
         ingest_ms: 1e3 * ingest / total as f64,
         action_repeat: config.action_repeat,
-        weights_mb,
+        policy_mb,
     })
 }
 
-/// What one policy version costs in each form an actor could act with it (medians of 5):
-/// today's weights message loaded into libtorch, and the exported ONNX compiled by the runtime.
+/// What one policy version costs, from the learner's weights to a policy an actor acts with
+/// (medians of 5), beside what the libtorch actors did before (raw weights into libtorch).
 struct VersionCost {
-    weights_mb: f64,
-    onnx_mb: f64,
-    /// Learner: host copy of the weights and their message.
-    encode_weights_ms: f64,
-    /// Learner: the export graph with these weights, serialised.
-    export_onnx_ms: f64,
-    /// Actor: message decoded and copied into a libtorch policy.
-    load_weights_ms: f64,
+    policy_mb: f64,
+    /// Learner: host copy of the weights, the export graph with them, serialised.
+    export_ms: f64,
+    /// Learner: the framed ONNX into the broker (HSET).
+    publish_ms: f64,
+    /// Actor: version and bytes from the broker (HGET), framing and CRC checked.
+    fetch_ms: f64,
     /// Actor: the ONNX's bytes loaded by the runtime (`Policy::load_bytes`; native engine,
     /// no check against tract / with it).
     compile_ms: f64,
     compile_verified_ms: f64,
+    /// Before: the weights as f32 (what protocol 2 sent) and their copy into a libtorch policy.
+    raw_weights_mb: f64,
+    load_libtorch_ms: f64,
 }
 
-fn version_cost(config: &Config) -> Result<VersionCost> {
+fn version_cost(args: &BenchBrokerArgs, config: &Config) -> Result<VersionCost> {
     const REPS: usize = 5;
     let env = make_env(config, false)?;
     let spec = AgentSpec::from_config(config, env.obs_shape(), env.action_dim()).exported();
     let mut policy = Policy::new(spec, tch::Device::Cpu);
-    let task = dmc::Env::new(dmc::suite::get(&config.task)?, &trainer::env::xml_dir())?;
-    let metadata = policy_metadata(config, env.obs_shape(), task.action_spec(), 0, None);
+    let mut versions = PolicyVersions::new(config, env.obs_shape())?;
     let timed = |f: &mut dyn FnMut() -> Result<()>| -> Result<f64> {
         let mut t = Vec::with_capacity(REPS);
         for _ in 0..REPS {
@@ -226,21 +232,37 @@ fn version_cost(config: &Config) -> Result<VersionCost> {
         }
         Ok(1e3 * median(t))
     };
-    let mut message = Vec::new();
-    let encode_weights_ms = timed(&mut || {
-        message = encode_weights(1, &policy.host_weights()?);
-        Ok(())
-    })?;
     let mut onnx = Vec::new();
-    let export_onnx_ms = timed(&mut || {
-        use prost::Message;
-        onnx = policy_model(&policy, &metadata)?.encode_to_vec();
+    let export_ms = timed(&mut || {
+        onnx = versions.onnx(&policy.host_weights()?, 0)?;
         Ok(())
     })?;
-    let load_weights_ms = timed(&mut || {
-        let (_, w) = decode_weights(&message)?;
-        policy.load_host_weights(&w)?;
+    let keys = RunKeys::new(&format!("bench/version_{}", std::process::id()));
+    let mut link = Link::open(&args.broker, Duration::from_secs(10))?;
+    let message = encode_policy(1, &onnx);
+    let publish_ms = timed(&mut || {
+        let key = keys.policy();
+        link.call("publishing the policy", |c| {
+            redis::cmd("HSET")
+                .arg(&key)
+                .arg("version")
+                .arg(1)
+                .arg("blob")
+                .arg(&message)
+                .query::<()>(c)
+        })?;
         Ok(())
+    })?;
+    let fetch_ms = timed(&mut || {
+        let key = keys.policy();
+        let blob: Vec<u8> = link.call("reading the policy", |c| {
+            redis::cmd("HGET").arg(&key).arg("blob").query(c)
+        })?;
+        anyhow::ensure!(decode_policy(&blob)?.1 == onnx.as_slice());
+        Ok(())
+    })?;
+    link.call("cleanup", |c| {
+        redis::cmd("DEL").arg(keys.policy()).query::<()>(c)
     })?;
     let compile = |verify: bool| -> Result<f64> {
         timed(&mut || {
@@ -258,21 +280,33 @@ fn version_cost(config: &Config) -> Result<VersionCost> {
     };
     let compile_ms = compile(false)?;
     let compile_verified_ms = compile(true)?;
+    let weights = policy.host_weights()?;
+    let raw_weights_mb = weights
+        .tensors
+        .iter()
+        .map(|(_, _, v)| 4 * v.len())
+        .sum::<usize>() as f64
+        / 1e6;
+    let load_libtorch_ms = timed(&mut || {
+        policy.load_host_weights(&weights)?;
+        Ok(())
+    })?;
     Ok(VersionCost {
-        weights_mb: message.len() as f64 / 1e6,
-        onnx_mb: onnx.len() as f64 / 1e6,
-        encode_weights_ms,
-        export_onnx_ms,
-        load_weights_ms,
+        policy_mb: message.len() as f64 / 1e6,
+        export_ms,
+        publish_ms,
+        fetch_ms,
         compile_ms,
         compile_verified_ms,
+        raw_weights_mb,
+        load_libtorch_ms,
     })
 }
 
 /// Runs the benchmark and prints its tables.
 pub fn run(args: BenchBrokerArgs) -> Result<()> {
     println!(
-        "| task, obs | steps/episode | raw MB | on the wire MB | zstd ratio | wire bytes/step | encode ms | decode ms | episodes/s through the broker | frames/s | learner ingest ms/episode | weights MB per fetch |"
+        "| task, obs | steps/episode | raw MB | on the wire MB | zstd ratio | wire bytes/step | encode ms | decode ms | episodes/s through the broker | frames/s | learner ingest ms/episode | policy MB per fetch |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for obs in args.obs.split(',').map(str::trim).filter(|s| !s.is_empty()) {
@@ -292,31 +326,32 @@ pub fn run(args: BenchBrokerArgs) -> Result<()> {
             m.episodes_per_s,
             m.episodes_per_s * frames,
             m.ingest_ms,
-            m.weights_mb,
+            m.policy_mb,
         );
     }
     println!();
     println!(
-        "| task, obs: one policy version | weights message MB | ONNX MB | learner: weights message ms | learner: export ONNX ms | actor: weights into libtorch ms | actor: ONNX compiled by the runtime ms | … with the tract check ms |"
+        "| task, obs: one policy version | policy message MB | learner: export ONNX ms | learner: publish ms | actor: fetch ms | actor: compile on the runtime ms | … with the tract check (first version) ms | before: raw weights MB | before: weights into libtorch ms |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|");
     for obs in args.obs.split(',').map(str::trim).filter(|s| !s.is_empty()) {
         let config = Config::resolve(&UserLayers {
             file: None,
             sets: vec![format!("task={}", args.task), format!("obs={obs}")],
             flags: Default::default(),
         })?;
-        let c = version_cost(&config).with_context(|| format!("{obs} policy versions"))?;
+        let c = version_cost(&args, &config).with_context(|| format!("{obs} policy versions"))?;
         println!(
-            "| {} {obs} | {:.2} | {:.2} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
+            "| {} {obs} | {:.2} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.1} |",
             args.task,
-            c.weights_mb,
-            c.onnx_mb,
-            c.encode_weights_ms,
-            c.export_onnx_ms,
-            c.load_weights_ms,
+            c.policy_mb,
+            c.export_ms,
+            c.publish_ms,
+            c.fetch_ms,
             c.compile_ms,
-            c.compile_verified_ms
+            c.compile_verified_ms,
+            c.raw_weights_mb,
+            c.load_libtorch_ms
         );
     }
     Ok(())

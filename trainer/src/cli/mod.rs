@@ -1,6 +1,5 @@
 //! Subcommands of the `trainer` binary.
 
-pub mod actor_cmd;
 pub mod bench_broker;
 pub mod bench_update;
 pub mod bounded;

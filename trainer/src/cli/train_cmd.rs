@@ -23,7 +23,7 @@ pub struct TrainArgs {
     #[arg(long)]
     no_progress: bool,
     /// Publish the run to this Redis broker and take episodes from remote actors
-    /// (`trainer actor --broker URL` on any machine), e.g. redis://10.0.0.2:6379/0 or
+    /// (`actor --broker URL` on any machine), e.g. redis://10.0.0.2:6379/0 or
     /// redis://:PASSWORD@HOST:PORT. Not stored in the run: give it again with --resume.
     #[arg(long, value_name = "URL")]
     broker: Option<String>,

@@ -10,7 +10,8 @@
 //! Rooms: [`graph`] (node list → model), [`layers`] (one function
 //! per exported layer, with [`runtime::onnx_proto`]'s protobuf values), [`weights`] (tensor → initializer), [`policy_graph`] (the policy's
 //! forward pass as a graph), [`check`] (runtime vs libtorch), [`write`] (staged, checked,
-//! atomic write), [`from_run`] (checkpoint and run directory → policy and metadata).
+//! atomic write), [`from_run`] (checkpoint and run directory → policy and metadata),
+//! [`versions`] (the policy versions the learner publishes to its actors).
 
 pub mod check;
 mod error;
@@ -18,6 +19,7 @@ pub mod from_run;
 pub mod graph;
 pub mod layers;
 pub mod policy_graph;
+pub mod versions;
 pub mod weights;
 pub mod write;
 
@@ -25,4 +27,5 @@ pub use check::{check_file, reference_actions, Agreement, Observations, MAX_CHEC
 pub use error::ExportError;
 pub use from_run::{checkpoint_path, load_source, policy_metadata, ExportSource};
 pub use policy_graph::policy_model;
+pub use versions::PolicyVersions;
 pub use write::{export_policy, export_policy_with, ExportOptions, ExportReport};

@@ -7,8 +7,8 @@
 //! a small slack wait, so N actors buy frames/s where acting (physics, rendering) is the
 //! bottleneck, and the ratio holds whatever N is.
 //!
-//! With `--broker URL`, actors on other machines (`trainer actor`) feed the same loop through
-//! Redis ([`crate::broker`]): their whole episodes count as steps when they arrive, and they
+//! With `--broker URL`, actors on other machines (the `actor` binary, acting on the runtime with
+//! each policy version the learner exports) feed the same loop through Redis ([`crate::broker`]): their whole episodes count as steps when they arrive, and they
 //! start an episode only while the steps received are below the learner's bound plus one
 //! episode, so a remote actor is at most two episodes ahead of the ratio (the one it may start
 //! and the one in flight); updates wait for data as with local actors.
@@ -27,9 +27,10 @@ use tch::Device;
 
 use crate::agent::{AgentSpec, HostWeights, Policy};
 use crate::broker::link::Watch;
-use crate::broker::{BrokerError, LearnerBroker, RunShape};
+use crate::broker::{run_description, BrokerError, LearnerBroker, RunShape};
 use crate::config::Config;
 use crate::env::make_actor_env;
+use crate::export::PolicyVersions;
 use crate::replay::{Episode, Replay};
 use crate::rng::Rng;
 use crate::schedule::Schedule;
@@ -181,7 +182,9 @@ fn handle(s: &mut Session, rx: &Receiver<ActorMessage>, shared: &Shared) -> Resu
 /// The learner's end of the broker and what it has taken in.
 struct Remote {
     broker: LearnerBroker,
-    /// Version of the weights last published ([`weights_version`]).
+    /// Turns the learner's weights into the ONNX actors load.
+    versions: PolicyVersions,
+    /// Version of the policy last published ([`policy_version`]).
     version: u64,
     /// Steps of one DMC episode (1000 frames): remote actors' lead over the ratio.
     episode_steps: u64,
@@ -189,9 +192,9 @@ struct Remote {
     ingest_seconds: f64,
 }
 
-/// A version for the weights published now: the update count plus one, and the resume count
+/// A version for the policy published now: the update count plus one, and the resume count
 /// above bit 40, so a resumed learner never reuses a number its previous life published.
-fn weights_version(s: &Session) -> u64 {
+fn policy_version(s: &Session) -> u64 {
     (u64::from(s.counters().resumes) << 40) | (s.counters().updates + 1)
 }
 
@@ -220,37 +223,42 @@ fn open_remote(s: &mut Session, url: &str, stop: &StopRequest) -> Result<Remote,
         stop: Some(stop.clone()),
         say: Some(s.progress().notes()),
     };
-    let broker = LearnerBroker::open_watched(
-        url,
-        shape,
-        s.config().to_toml(),
-        s.broker_cursor().cloned(),
-        watch,
-    )?;
+    let description = run_description(s.config())?;
+    let versions = PolicyVersions::new(s.config(), s.layout())?;
+    let broker =
+        LearnerBroker::open_watched(url, shape, description, s.broker_cursor().cloned(), watch)?;
     s.progress().note(&format!(
-        "broker {}: run {} — on other machines, `trainer actor --broker {}` joins it",
+        "broker {}: run {} — on other machines, `actor --broker {}` joins it",
         broker.url(),
         broker.run(),
         broker.url()
     ));
     let mut remote = Remote {
         broker,
-        version: weights_version(s),
+        versions,
+        version: policy_version(s),
         episode_steps: 1000 / s.config().action_repeat as u64,
         episodes: 0,
         ingest_seconds: 0.0,
     };
-    let weights = s.agent().policy.host_weights()?;
-    remote.broker.publish_weights(remote.version, &weights)?;
+    remote.publish(s)?;
     Ok(remote)
 }
 
+impl Remote {
+    /// Publishes the learner's policy now as version [`Remote::version`].
+    fn publish(&mut self, s: &Session) -> Result<(), TrainError> {
+        let weights = s.agent().policy.host_weights()?;
+        let onnx = self.versions.onnx(&weights, s.frame())?;
+        Ok(self.broker.publish_policy(self.version, &onnx)?)
+    }
+}
+
 /// Takes the episodes remote actors sent into the replay and logs them; renews the heartbeat
-/// (republishing the weights to a broker that lost them) and publishes the rate limits.
+/// (republishing the policy to a broker that lost it) and publishes the rate limits.
 fn ingest(s: &mut Session, remote: &mut Remote, shared: &Shared) -> Result<(), TrainError> {
     if remote.broker.heartbeat_if_due()? {
-        let weights = s.agent().policy.host_weights()?;
-        remote.broker.publish_weights(remote.version, &weights)?;
+        remote.publish(s)?;
     }
     let started = Instant::now();
     let received = remote.broker.poll()?;
@@ -448,9 +456,8 @@ pub fn run(
                 if since_publish >= s.config().actor_sync_every {
                     publish(&shared, &s.agent().policy)?;
                     if let Some(r) = remote.as_mut() {
-                        r.version = weights_version(s);
-                        let weights = s.agent().policy.host_weights()?;
-                        r.broker.publish_weights(r.version, &weights)?;
+                        r.version = policy_version(s);
+                        r.publish(s)?;
                     }
                     since_publish = 0;
                 }

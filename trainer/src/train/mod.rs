@@ -33,7 +33,7 @@ pub struct TrainOptions {
     pub resume: Option<PathBuf>,
     /// Show the progress bar (it hides itself when stderr is not a terminal).
     pub progress: bool,
-    /// Redis URL of a broker through which remote actors (`trainer actor`) feed the run.
+    /// Redis URL of a broker through which remote actors (the `actor` binary) feed the run.
     pub broker: Option<String>,
     /// Set it (from a signal handler, another thread) to end the run at its next step with a
     /// checkpoint: [`train`] then returns [`TrainError::Stopped`].
@@ -47,7 +47,7 @@ pub fn train(options: &TrainOptions) -> Result<PathBuf, TrainError> {
         return Err(crate::config::ConfigError::Value {
             key: "actors",
             reason: "0 local actors needs remote ones: pass --broker redis://HOST:PORT and start \
-                     `trainer actor --broker URL` where they should run"
+                     `actor --broker URL` where they should run"
                 .into(),
         }
         .into());

@@ -12,6 +12,21 @@ pub fn trainer() -> Command {
     Command::new(env!("CARGO_BIN_EXE_trainer"))
 }
 
+/// The remote actor binary (the `actor` crate, no libtorch), built beside the trainer's:
+/// `cargo test --workspace` builds it (the actor crate has integration tests); alone,
+/// `cargo build -p actor` (with this profile's flags) first.
+pub fn actor() -> Command {
+    let trainer = Path::new(env!("CARGO_BIN_EXE_trainer"));
+    let path = trainer.with_file_name("actor");
+    assert!(
+        path.exists(),
+        "{} is not built: run the tests with `cargo test --workspace`, or `cargo build -p actor` \
+         (--release for a release test run) first",
+        path.display()
+    );
+    Command::new(path)
+}
+
 /// A scratch directory for one test, removed when the test passes; kept (and named on stderr)
 /// when it fails, for a look at what the run left.
 pub struct Scratch(PathBuf);

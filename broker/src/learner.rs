@@ -1,5 +1,5 @@
-//! The learner's side of the broker: it publishes the run (config, shapes), its heartbeat, the
-//! rate limiter's bounds and the policy weights, and reads whole episodes from the run's stream,
+//! The learner's side of the broker: it publishes the run (config, actor setup), its heartbeat,
+//! the rate limiter's bounds and the policy versions, and reads whole episodes from the run's stream,
 //! dropping (with the reason) anything that is not this run's, and any episode seen before.
 //! The stream cursor and the episodes seen are checkpointed ([`BrokerCursor`]), so a resumed
 //! learner continues after the last episode its checkpoint holds: nothing lost, nothing read twice.
@@ -11,14 +11,15 @@ use redis::streams::StreamReadReply;
 use redis::Value;
 use serde::{Deserialize, Serialize};
 
-use super::error::BrokerError;
-use super::keys::{meta, RunKeys, CURRENT_RUN, RUNS};
-use super::link::{redact, Link, Watch};
-use super::weights::encode_weights;
-use super::wire::{decode_episode, EpisodeInfo, RunShape, PROTOCOL_VERSION};
-use crate::agent::HostWeights;
-use crate::replay::Episode;
+use acting::episode::Episode;
 use acting::stop::StopRequest;
+
+use crate::error::BrokerError;
+use crate::keys::{meta, RunKeys, CURRENT_RUN, RUNS};
+use crate::link::{redact, Link, Watch};
+use crate::policy::encode_policy;
+use crate::setup::ActorSetup;
+use crate::wire::{decode_episode, EpisodeInfo, RunShape, PROTOCOL_VERSION};
 
 /// How long the learner's heartbeat key lives without renewal; actors treat its absence as
 /// "learner not running".
@@ -62,12 +63,21 @@ pub struct Received {
     pub info: EpisodeInfo,
 }
 
+/// What the learner tells the broker about its run.
+#[derive(Debug, Clone)]
+pub struct RunDescription {
+    /// The run's resolved config as TOML (for people reading the broker).
+    pub config_toml: String,
+    /// What actors build and act with.
+    pub actor: ActorSetup,
+}
+
 /// The learner's connection to its run on the broker.
 pub struct LearnerBroker {
     link: Link,
     keys: RunKeys,
     shape: RunShape,
-    config_toml: String,
+    description: RunDescription,
     cursor: BrokerCursor,
     last_heartbeat: Option<Instant>,
     last_poll: Option<Instant>,
@@ -135,15 +145,15 @@ impl Drop for Pulse {
 }
 
 impl LearnerBroker {
-    /// Connects to `url` and publishes run `shape` (its config as `config_toml`); `cursor`
-    /// continues a resumed run's stream.
+    /// Connects to `url` and publishes run `shape` as `description`; `cursor` continues a
+    /// resumed run's stream.
     pub fn open(
         url: &str,
         shape: RunShape,
-        config_toml: String,
+        description: RunDescription,
         cursor: Option<BrokerCursor>,
     ) -> Result<Self, BrokerError> {
-        Self::open_watched(url, shape, config_toml, cursor, Watch::default())
+        Self::open_watched(url, shape, description, cursor, Watch::default())
     }
 
     /// [`LearnerBroker::open`] with `watch` hearing about (and able to end) every wait for the
@@ -151,7 +161,7 @@ impl LearnerBroker {
     pub fn open_watched(
         url: &str,
         shape: RunShape,
-        config_toml: String,
+        description: RunDescription,
         cursor: Option<BrokerCursor>,
         watch: Watch,
     ) -> Result<Self, BrokerError> {
@@ -166,7 +176,7 @@ impl LearnerBroker {
             link,
             keys: RunKeys::new(&shape.run),
             shape,
-            config_toml,
+            description,
             cursor,
             last_heartbeat: None,
             last_poll: None,
@@ -207,7 +217,7 @@ impl LearnerBroker {
     }
 
     /// Republishes the run and renews the heartbeat if one is due; returns whether the broker
-    /// has no weights for the run (a restarted broker): publish them again then.
+    /// has no policy for the run (a restarted broker): publish it again then.
     pub fn heartbeat_if_due(&mut self) -> Result<bool, BrokerError> {
         if self.last_heartbeat.is_some_and(|t| t.elapsed() < HEARTBEAT) {
             return Ok(false);
@@ -220,12 +230,13 @@ impl LearnerBroker {
         let run = self.shape.run.clone();
         let fields = [
             (meta::PROTOCOL, PROTOCOL_VERSION.to_string()),
-            (meta::CONFIG, self.config_toml.clone()),
+            (meta::CONFIG, self.description.config_toml.clone()),
+            (meta::ACTOR, self.description.actor.to_json()),
             (meta::STATE, meta::RUNNING.to_string()),
         ];
         let max_actor = self.cursor.max_actor;
         let received = self.cursor.received_steps;
-        let (next_actor, weights): (Option<u64>, u64) =
+        let (next_actor, policy): (Option<u64>, u64) =
             self.link.call("publishing the run", |c| {
                 let mut p = redis::pipe();
                 p.atomic()
@@ -260,14 +271,14 @@ impl LearnerBroker {
                     .arg("NX")
                     .ignore()
                     .get(keys.next_actor())
-                    .exists(keys.weights());
+                    .exists(keys.policy());
                 p.query(c)
             })?;
         self.cursor.max_actor = self.cursor.max_actor.max(next_actor.unwrap_or(0));
         self.last_heartbeat = Some(Instant::now());
         // The limits go out again with the next publish (a restarted broker has none).
         self.last_limits = None;
-        Ok(weights == 0)
+        Ok(policy == 0)
     }
 
     /// Publishes the rate limiter's state: `steps` taken in so far (local and remote) and the
@@ -294,15 +305,11 @@ impl LearnerBroker {
         Ok(())
     }
 
-    /// Publishes policy weights as `version`.
-    pub fn publish_weights(
-        &mut self,
-        version: u64,
-        weights: &HostWeights,
-    ) -> Result<(), BrokerError> {
-        let blob = encode_weights(version, weights);
-        let key = self.keys.weights();
-        self.link.call("publishing weights", |c| {
+    /// Publishes `onnx`, the exported policy, as `version`.
+    pub fn publish_policy(&mut self, version: u64, onnx: &[u8]) -> Result<(), BrokerError> {
+        let blob = encode_policy(version, onnx);
+        let key = self.keys.policy();
+        self.link.call("publishing the policy", |c| {
             redis::cmd("HSET")
                 .arg(&key)
                 .arg("version")

@@ -1,33 +1,28 @@
-//! `trainer actor --broker URL`: a remote actor. It joins a run from the broker alone (config,
-//! task and observation kind come from the learner), takes an actor id and its own seed stream,
-//! acts with the newest published weights — as the exported ONNX on the runtime's native engine,
-//! through the acting core (`acting::Actor`), so what acts is what `trainer export` would
-//! deploy — and sends each finished episode as one stream entry
-//! (so a kill mid-episode leaves nothing partial). It waits while the learner's rate limiter
-//! says the actors are ahead, and exits when the run finishes or the learner has been gone for
-//! the timeout.
+//! The remote actor's loop. It joins a run from the broker alone (task, observation kind and
+//! exploration come from the learner's description of the run), takes an actor id and its own
+//! seed stream, acts with the newest published policy version — the ONNX `trainer export`
+//! writes, on the runtime's native engine, through the acting core ([`acting::Actor`]), so
+//! what acts is what is deployed — and sends each finished episode as one stream entry (so a
+//! kill mid-episode leaves nothing partial). It waits while the learner's rate limiter says
+//! the actors are ahead, and exits when the run finishes or the learner has been gone for the
+//! timeout.
 
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
-use acting::{Actor, Exploration};
-use prost::Message;
-use tch::Device;
+use acting::env::make_env;
+use acting::rng::Rng;
+use acting::Actor;
+use broker::keys::{meta, RunKeys, CURRENT_RUN, RUNS};
+use broker::link::{Link, Watch, WAIT_REPORT_EVERY};
+use broker::policy::decode_policy;
+use broker::send::send_episode;
+use broker::setup::{ActorSetup, REMOTE_SEED_STREAMS};
+use broker::wire::{encode_episode, EpisodeInfo, RunShape, PROTOCOL_VERSION};
+use broker::BrokerError;
 
-use super::error::BrokerError;
-use super::keys::{meta, RunKeys, CURRENT_RUN, RUNS};
-use super::link::{Link, Watch, WAIT_REPORT_EVERY};
-use super::weights::decode_weights;
-use super::wire::{encode_episode, EpisodeInfo, RunShape, PROTOCOL_VERSION};
-use crate::agent::{AgentSpec, HostWeights, Policy};
-use crate::config::Config;
-use crate::env::make_env;
-use crate::export::{policy_metadata, policy_model};
-use crate::rng::Rng;
-use crate::train::TrainError;
+use crate::error::ActorError;
 
-/// Seed streams of remote actors start here (local actors use 0..N, evaluation `u64::MAX`).
-pub const REMOTE_SEED_STREAMS: u64 = 1 << 32;
 /// Where run ids come from, for an actor given one the broker does not have.
 const RUN_IDS: &str = "A run id is task/STAMP_sSEED, its run directory's last two parts \
                        (runs/cartpole_swingup/20250101_120000_s1 is cartpole_swingup/20250101_120000_s1); \
@@ -46,12 +41,10 @@ pub struct ActorOptions {
     /// How long to wait for a learner that is not (or no longer) there before exiting; also
     /// how long an unreachable broker is retried.
     pub learner_timeout: Duration,
-    /// libtorch threads for turning weights into the runtime's graph.
-    pub threads: usize,
-    /// How often to look for newer weights within an episode (they are also fetched between
-    /// episodes): each fetch moves the whole policy (MBs for pixels), so this sets the broker's
-    /// outgoing bandwidth per actor.
-    pub weights_every: Duration,
+    /// How often to look for a newer policy version within an episode (one is also fetched
+    /// between episodes): each fetch moves the whole policy (MBs for pixels), so this sets the
+    /// broker's outgoing bandwidth per actor.
+    pub policy_every: Duration,
 }
 
 /// What a remote actor did.
@@ -83,9 +76,9 @@ impl Joined {
     fn join(
         options: &ActorOptions,
         log: &mut dyn FnMut(&str),
-    ) -> Result<(Joined, Config), TrainError> {
+    ) -> Result<(Joined, ActorSetup), ActorError> {
         // Its waits for an unreachable broker print as they happen (a signal ends the
-        // process: `trainer actor` has nothing to save).
+        // process: an actor has nothing to save).
         let mut link = Link::open_watched(&options.url, options.learner_timeout, Watch::stderr())?;
         let started = Instant::now();
         let mut reported: Option<Instant> = None;
@@ -175,10 +168,10 @@ impl Joined {
             ))
             .into());
         }
-        let toml = fields
-            .get(meta::CONFIG)
-            .ok_or_else(|| bad("no config".into()))?;
-        let config = Config::from_toml_str(toml, &format!("the config of run {run}"))?;
+        let setup = fields
+            .get(meta::ACTOR)
+            .ok_or_else(|| bad("no actor setup".into()))?;
+        let setup = ActorSetup::from_json(setup).map_err(|e| bad(e.to_string()))?;
         Ok((
             Joined {
                 link,
@@ -186,12 +179,12 @@ impl Joined {
                 run,
                 timeout: options.learner_timeout,
             },
-            config,
+            setup,
         ))
     }
 
     /// Waits until the learner lets actors start an episode, or the run is over.
-    fn gate(&mut self, log: &mut dyn FnMut(&str)) -> Result<Gate, TrainError> {
+    fn gate(&mut self, log: &mut dyn FnMut(&str)) -> Result<Gate, ActorError> {
         let mut gone_since: Option<Instant> = None;
         let mut reported: Option<Instant> = None;
         loop {
@@ -252,52 +245,31 @@ impl Joined {
         }
     }
 
-    /// The published weights if they are not version `have`.
-    fn newer_weights(
+    /// The published policy version if it is not version `have`, loaded by the runtime.
+    fn newer_policy(
         &mut self,
         have: u64,
-    ) -> Result<Option<(u64, crate::agent::HostWeights)>, TrainError> {
-        let key = self.keys.weights();
-        let version: Option<u64> = self.link.call("reading the weights version", |c| {
+        load: &mut PolicyLoader,
+    ) -> Result<Option<(runtime::Policy, u64)>, ActorError> {
+        let key = self.keys.policy();
+        let version: Option<u64> = self.link.call("reading the policy version", |c| {
             redis::cmd("HGET").arg(&key).arg("version").query(c)
         })?;
         // Any other version is newer: a resumed learner publishes from a lower update count.
         if version.is_none_or(|v| v == have) {
             return Ok(None);
         }
-        let blob: Option<Vec<u8>> = self.link.call("reading weights", |c| {
+        let blob: Option<Vec<u8>> = self.link.call("reading the policy", |c| {
             redis::cmd("HGET").arg(&key).arg("blob").query(c)
         })?;
         let Some(blob) = blob else { return Ok(None) };
-        Ok(Some(decode_weights(&blob).map_err(BrokerError::from)?))
+        let (version, onnx) = decode_policy(&blob).map_err(BrokerError::from)?;
+        Ok(Some((load.load(version, onnx)?, version)))
     }
 
-    fn send(&mut self, message: &[u8], steps: u64) -> Result<(), TrainError> {
+    fn send(&mut self, message: &[u8], steps: u64) -> Result<(), ActorError> {
         Ok(send_episode(&mut self.link, &self.keys, message, steps)?)
     }
-}
-
-/// Sends an encoded episode of `steps` steps to run `keys` and counts its steps (for the rate
-/// limiter), in one transaction.
-pub fn send_episode(
-    link: &mut Link,
-    keys: &RunKeys,
-    message: &[u8],
-    steps: u64,
-) -> Result<(), BrokerError> {
-    link.call("sending an episode", |c| {
-        redis::pipe()
-            .atomic()
-            .cmd("XADD")
-            .arg(keys.episodes())
-            .arg("*")
-            .arg("e")
-            .arg(message)
-            .ignore()
-            .incr(keys.sent_steps(), steps)
-            .ignore()
-            .query::<()>(c)
-    })
 }
 
 /// A random id for this process (episodes are told apart by it and their counter).
@@ -313,39 +285,38 @@ fn instance_id() -> u64 {
 pub fn run_actor(
     options: &ActorOptions,
     log: &mut dyn FnMut(&str),
-) -> Result<ActorSummary, TrainError> {
-    let (mut joined, config) = Joined::join(options, log)?;
+) -> Result<ActorSummary, ActorError> {
+    let (mut joined, setup) = Joined::join(options, log)?;
     let key = joined.keys.next_actor();
     let actor: u64 = joined.link.call("taking an actor id", |c| {
         redis::cmd("INCR").arg(&key).query(c)
     })?;
     let instance = instance_id();
-    tch::set_num_threads(options.threads.max(1) as i32);
-    let env = make_env(&config, false)?;
-    let action_dim = env.action_dim();
+    let env_spec = setup.env_spec().map_err(BrokerError::from)?;
+    let exploration = setup.exploration().map_err(BrokerError::from)?;
+    let env = make_env(&env_spec, false)?;
     let shape = RunShape {
         run: joined.run.clone(),
-        task: config.task.clone(),
+        task: setup.task.clone(),
         layout: env.obs_shape(),
-        action_dim,
+        action_dim: env.action_dim(),
     };
-    let mut versions = RuntimeVersions::new(&config, env.obs_shape(), action_dim)?;
-    let exploration = Exploration {
-        schedule: config.schedule()?,
-        seed_steps: config.seed_steps(),
+    let mut loader = PolicyLoader {
+        task: setup.task.clone(),
+        checked: false,
     };
     let seed_steps = exploration.seed_steps;
-    let mut rng = Rng::for_stream(config.seed, REMOTE_SEED_STREAMS + actor);
+    let mut rng = Rng::for_stream(setup.seed, REMOTE_SEED_STREAMS + actor);
     let mut first_seed = Some(rng.next_u64() as u32);
     let mut acting = Actor::new(env, exploration, rng);
     let mut version = 0u64;
     let mut sent = 0u64;
     log(&format!(
-        "actor {actor} joined run {} on {} ({} {:?})",
+        "actor {actor} joined run {} on {} ({} {})",
         joined.run,
         joined.link.url(),
-        config.task,
-        config.obs
+        setup.task,
+        setup.obs
     ));
     loop {
         for note in joined.link.take_notes() {
@@ -365,12 +336,12 @@ pub fn run_actor(
                 });
             }
         };
-        if let Some((v, w)) = joined.newer_weights(version)? {
-            acting.set_policy(versions.compile(v, &w)?, v)?;
+        if let Some((policy, v)) = joined.newer_policy(version, &mut loader)? {
+            acting.set_policy(policy, v)?;
             version = v;
         }
         if received >= seed_steps && version == 0 {
-            // Past the seed phase, acting needs the learner's weights; they follow shortly.
+            // Past the seed phase, acting needs the learner's policy; it follows shortly.
             std::thread::sleep(POLL);
             continue;
         }
@@ -380,10 +351,10 @@ pub fn run_actor(
         let mut t = 0u64;
         loop {
             let step = received + t;
-            if checked.elapsed() >= options.weights_every {
+            if checked.elapsed() >= options.policy_every {
                 checked = Instant::now();
-                if let Some((v, w)) = joined.newer_weights(version)? {
-                    acting.set_policy(versions.compile(v, &w)?, v)?;
+                if let Some((policy, v)) = joined.newer_policy(version, &mut loader)? {
+                    acting.set_policy(policy, v)?;
                     version = v;
                 }
             }
@@ -404,12 +375,12 @@ pub fn run_actor(
             seq: sent,
             episode_return: ret,
             seconds: started.elapsed().as_secs_f64(),
-            weights_version: version,
+            policy_version: version,
         };
         let message = encode_episode(&shape, episode, info);
         joined.send(&message, episode.len() as u64)?;
         log(&format!(
-            "actor {actor}: episode {sent} return {ret:.1} ({} steps, {:.1} s, weights v{version}, {:.2} MB sent)",
+            "actor {actor}: episode {sent} return {ret:.1} ({} steps, {:.1} s, policy v{version}, {:.2} MB sent)",
             episode.len(),
             started.elapsed().as_secs_f64(),
             message.len() as f64 / 1e6
@@ -417,48 +388,20 @@ pub fn run_actor(
     }
 }
 
-/// Turns each published version's weights into what the runtime loads: the graph `trainer
-/// export` writes for them, compiled for the native engine (checked against tract for the first
-/// version only: the graph is the same for every version).
-struct RuntimeVersions {
-    policy: Policy,
-    metadata: runtime::PolicyMetadata,
+/// Loads each published version's ONNX on the runtime's native engine, checked against tract
+/// for the first version only (every version is the same graph with other weights).
+struct PolicyLoader {
     task: String,
     checked: bool,
 }
 
-impl RuntimeVersions {
-    fn new(
-        config: &Config,
-        obs: crate::obs_shape::ObsShape,
-        action_dim: usize,
-    ) -> Result<Self, TrainError> {
-        let spec = AgentSpec::from_config(config, obs, action_dim).exported();
-        let task = dmc::suite::get(&config.task)
-            .and_then(|def| dmc::Env::new(def, &crate::env::xml_dir()))
-            .map_err(crate::env::EnvError::from)?;
-        let metadata = policy_metadata(config, obs, task.action_spec(), 0, None);
-        Ok(RuntimeVersions {
-            policy: Policy::new(spec, Device::Cpu),
-            metadata,
-            task: config.task.clone(),
-            checked: false,
-        })
-    }
-
-    fn compile(
-        &mut self,
-        version: u64,
-        weights: &HostWeights,
-    ) -> Result<runtime::Policy, TrainError> {
-        self.policy.load_host_weights(weights)?;
-        let bytes = policy_model(&self.policy, &self.metadata)?.encode_to_vec();
+impl PolicyLoader {
+    fn load(&mut self, version: u64, onnx: &[u8]) -> Result<runtime::Policy, ActorError> {
         let opts = runtime::LoadOptions {
             verify: !self.checked,
             ..runtime::LoadOptions::for_task(self.task.clone())
         };
-        let policy =
-            runtime::Policy::load_bytes(&bytes, format!("policy version {version}"), &opts)?;
+        let policy = runtime::Policy::load_bytes(onnx, format!("policy version {version}"), &opts)?;
         self.checked = true;
         Ok(policy)
     }
