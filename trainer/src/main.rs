@@ -36,6 +36,9 @@ enum Command {
     /// Time one full update (batch 256, pixels by default) per compute variant, optionally
     /// against PyTorch in the same run.
     BenchUpdate(cli::bench_update::BenchArgs),
+    /// What one actor step costs on one core, libtorch against the runtime's native engine:
+    /// the policy's forward (batch 1) and a whole exploring step with the environment.
+    BenchActing(cli::bench_acting::BenchActingArgs),
     /// What remote actors cost: bytes per episode on the wire, zstd ratio, encode/decode,
     /// episodes/s through a broker and the learner's ingest time per episode.
     BenchBroker(cli::bench_broker::BenchBrokerArgs),
@@ -119,6 +122,7 @@ fn dispatch(command: Command) -> Result<()> {
         Command::BenchUpdate(args) => cli::bench_update::run(args)?,
         Command::ProfileUpdate(args) => cli::profile_update::run(args)?,
         Command::BenchBroker(args) => cli::bench_broker::run(args)?,
+        Command::BenchActing(args) => cli::bench_acting::run(args)?,
         Command::Export(args) => cli::export_cmd::run(args)?,
         Command::Compare(args) => cli::compare_cmd::run(args)?,
         Command::PrecisionCheck(args) => cli::precision_check::run(args)?,

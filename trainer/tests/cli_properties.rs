@@ -116,6 +116,11 @@ fn no_value_of_any_flag_or_setting_panics_aborts_or_hangs() {
             &[("--pytorch", "a path to a Python; bench-update runs it")],
         ),
         target(
+            "bench-acting",
+            s(&["--obs", "state", "--rounds", "1", "--steps", "1"]),
+            &[],
+        ),
+        target(
             "bench-broker",
             s(&[
                 "--broker",

@@ -1,5 +1,6 @@
 //! Subcommands of the `trainer` binary.
 
+pub mod bench_acting;
 pub mod bench_broker;
 pub mod bench_update;
 pub mod bounded;

@@ -2,7 +2,7 @@
 //! with the resolved config, CSV logs, a learning curve and an evaluation GIF; DrQ-v2's
 //! synchronous loop for one actor, N actor threads otherwise; checkpoints and resume.
 
-pub(crate) mod acting;
+pub mod acting;
 mod background_eval;
 mod clock;
 mod distributed;
