@@ -1,15 +1,17 @@
 #!/usr/bin/env bash
 # Remote actors through Redis against in-process actors on this machine (not CI): the same
 # state run (cartpole_balance, 2 actors, DrQ-v2's update-to-data ratio) once with `--actors 2`
-# and once with `--actors 0 --broker URL` plus two `trainer actor` processes, then
+# and once with `--actors 0 --broker URL` plus two `actor` processes, then
 # `trainer bench-broker` (bytes per step on the wire, zstd ratio, episodes/s through the broker,
 # the learner's ingest cost) for pixel and state episodes. Starts its own redis-server on a free
 # loopback port (no persistence) and removes it at the end. Run it with nothing else running.
 #
-# Environment: TRAINER (target/release/trainer), FRAMES (20000), WORK (a temporary directory).
+# Environment: TRAINER (target/release/trainer), ACTOR (target/release/actor), FRAMES (20000),
+# WORK (a temporary directory).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 trainer=${TRAINER:-target/release/trainer}
+actor=${ACTOR:-target/release/actor}
 frames=${FRAMES:-20000}
 work=${WORK:-$(mktemp -d /tmp/d3rq-broker-bench.XXXXXX)}
 port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
@@ -34,9 +36,9 @@ start=$(date +%s.%N)
 "$trainer" train "${common[@]}" --actors 0 --broker "$url" --runs-dir "$work/remote" \
   >"$work/remote.out" 2>"$work/remote.log" &
 learner=$!
-"$trainer" actor --broker "$url" 2>"$work/actor1.log" >/dev/null &
+"$actor" --broker "$url" 2>"$work/actor1.log" >/dev/null &
 actor1=$!
-"$trainer" actor --broker "$url" 2>"$work/actor2.log" >/dev/null &
+"$actor" --broker "$url" 2>"$work/actor2.log" >/dev/null &
 actor2=$!
 wait $learner
 remote_wall=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN {print b - a}')
@@ -46,7 +48,7 @@ wait $actor1 $actor2
 echo "| cartpole_balance, state, $frames frames, 2 actors | wall s (whole command) | training frames/s (train.csv) |"
 echo "|---|---|---|"
 printf "| in-process actors (\`--actors 2\`) | %.1f | %s |\n" "$local_wall" "$(rate "$local_dir")"
-printf "| remote actors (\`--actors 0 --broker\`, 2 \`trainer actor\`) | %.1f | %s |\n" "$remote_wall" "$(rate "$remote_dir")"
+printf "| remote actors (\`--actors 0 --broker\`, 2 \`actor\`) | %.1f | %s |\n" "$remote_wall" "$(rate "$remote_dir")"
 grep '^broker: ' "$work/remote.log" || true
 echo
 "$trainer" bench-broker --broker "$url"

@@ -1,18 +1,19 @@
 #!/usr/bin/env bash
 # Do actors on the runtime learn as libtorch's did? One state run of cartpole_balance (12k
 # frames, batch 128, hidden 256, evaluation every 2k frames over 5 episodes) twice with the same
-# seed: the learner with `--actors 0 --broker URL` and two `trainer actor` processes (the acting
-# core on the runtime's native engine), and the learner with `--actors 2` (two in-process
-# actor threads acting with libtorch). Prints both evaluation curves (frame, return) and the wall
+# seed: the learner with `--actors 0 --broker URL` and two `actor` processes (the acting core on
+# the runtime's native engine, each policy version the learner's exported ONNX), and the learner
+# with `--actors 2` (two in-process actor threads acting with libtorch). Prints both evaluation curves (frame, return) and the wall
 # times. Starts its own redis-server on a free loopback port. Not CI: minutes.
 #
-# Environment: TRAINER (target/release/trainer), SEED (1), WEIGHTS_EVERY (the actors' --weights-every,
-# 1 s), WORK (a temporary directory).
+# Environment: TRAINER (target/release/trainer), ACTOR (target/release/actor), SEED (1),
+# POLICY_EVERY (the actors' --policy-every, 1 s), WORK (a temporary directory).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 trainer=${TRAINER:-target/release/trainer}
 seed=${SEED:-1}
-weights_every=${WEIGHTS_EVERY:-1}
+actor=${ACTOR:-target/release/actor}
+policy_every=${POLICY_EVERY:-1}
 work=${WORK:-$(mktemp -d /tmp/d3rq-runtime-actors.XXXXXX)}
 port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
 redis-server --port "$port" --bind 127.0.0.1 --save "" --appendonly no --dir "$work" >/dev/null &
@@ -29,9 +30,9 @@ start=$(date +%s.%N)
 "$trainer" train "${common[@]}" --actors 0 --broker "$url" --runs-dir "$work/runtime" \
   >"$work/runtime.out" 2>"$work/runtime.log" &
 learner=$!
-"$trainer" actor --broker "$url" --weights-every "$weights_every" 2>"$work/actor1.log" >/dev/null &
+"$actor" --broker "$url" --policy-every "$policy_every" 2>"$work/actor1.log" >/dev/null &
 a1=$!
-"$trainer" actor --broker "$url" --weights-every "$weights_every" 2>"$work/actor2.log" >/dev/null &
+"$actor" --broker "$url" --policy-every "$policy_every" 2>"$work/actor2.log" >/dev/null &
 a2=$!
 wait $learner
 runtime_wall=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN {print b - a}')

@@ -1,6 +1,7 @@
-//! `--actors N` (N > 1): the "Distributed" of D3rQ, as in D4PG. N actor threads, each with its
-//! own environment (and renderer) and a CPU copy of the policy refreshed every
-//! `actor_sync_every` updates, commit whole episodes to one shared replay; the learner (this
+//! `--actors N` (N > 1): the "Distributed" of D3rQ, as in D4PG. N actor threads, each an
+//! [`acting::Actor`] with its own environment (and renderer) acting on the runtime's native
+//! engine with the policy version the learner exports every `actor_sync_every` updates (one
+//! compiled model shared by the threads), commit whole episodes to one shared replay; the learner (this
 //! thread) keeps DrQ-v2's ratio — one update per `update_every_steps` agent steps counted over
 //! all actors — and checkpoints; evaluations run beside it on a snapshot of the policy
 //! ([`crate::train::background_eval`]). Actors that run ahead of the learner by more than
@@ -23,9 +24,8 @@ use std::sync::{Arc, Mutex, RwLock};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use tch::Device;
+use acting::{Actor, Exploration};
 
-use crate::agent::{AgentSpec, HostWeights, Policy};
 use crate::broker::link::Watch;
 use crate::broker::{run_description, BrokerError, LearnerBroker, RunShape};
 use crate::config::Config;
@@ -33,17 +33,16 @@ use crate::env::make_actor_env;
 use crate::export::PolicyVersions;
 use crate::replay::{Episode, Replay};
 use crate::rng::Rng;
-use crate::schedule::Schedule;
-use crate::train::acting::act_and_record;
 use crate::train::background_eval::BackgroundEval;
 use crate::train::error::TrainError;
 use crate::train::session::{Session, EVAL_STREAM};
 use crate::train::stop::StopRequest;
 
-/// Policy weights published by the learner.
+/// The policy version the learner published last, compiled once for the runtime's native
+/// engine; each actor thread makes its own `runtime::Policy` of it.
 struct Board {
     version: AtomicU64,
-    weights: Mutex<Arc<HostWeights>>,
+    model: Mutex<Option<Arc<runtime::PolicyModel>>>,
 }
 
 /// What actors and the learner share.
@@ -75,11 +74,9 @@ enum ActorMessage {
 struct ActorSetup {
     index: usize,
     config: Config,
-    spec: AgentSpec,
-    schedule: Schedule,
+    exploration: Exploration,
     rng: Rng,
     first_seed: u32,
-    seed_steps: u64,
     train_steps: u64,
 }
 
@@ -90,17 +87,11 @@ fn actor_loop(
     shared: Arc<Shared>,
     tx: Sender<ActorMessage>,
 ) -> Result<Episode, TrainError> {
-    // One intra-op thread per actor: the learner's pool keeps the rest.
-    tch::set_num_threads(1);
-    let mut env = make_actor_env(&setup.config)?;
-    let mut policy = Policy::new(setup.spec, Device::Cpu);
+    let env = make_actor_env(&setup.config)?;
+    let mut actor = Actor::new(env, setup.exploration, setup.rng);
     let mut version = u64::MAX;
-    let mut rng = setup.rng;
-    let action_dim = env.action_dim();
-    let mut episode = Episode::new(env.obs_shape(), action_dim);
-    env.reset(Some(setup.first_seed))?;
-    episode.start(env.replay_obs())?;
-    let (mut ret, mut started) = (0.0f64, Instant::now());
+    actor.reset(Some(setup.first_seed))?;
+    let mut started = Instant::now();
     while !shared.stop.load(Ordering::Relaxed) {
         // Keep the ratio: wait while the learner is behind.
         if shared.steps.load(Ordering::Relaxed) >= shared.allowed.load(Ordering::Relaxed) {
@@ -109,9 +100,9 @@ fn actor_loop(
         }
         let v = shared.board.version.load(Ordering::Acquire);
         if v != version {
-            let weights = shared.board.weights.lock().map(|w| Arc::clone(&w)).ok();
-            if let Some(w) = weights {
-                policy.load_host_weights(&w)?;
+            let model = shared.board.model.lock().ok().and_then(|m| m.clone());
+            if let Some(model) = model {
+                actor.set_policy(model.policy()?, v)?;
                 version = v;
             }
         }
@@ -119,46 +110,91 @@ fn actor_loop(
         if step >= setup.train_steps {
             break;
         }
-        let (reward, last) = act_and_record(
-            Some(&policy),
-            env.as_mut(),
-            &mut episode,
-            step,
-            setup.seed_steps,
-            setup.schedule.value(step),
-            &mut rng,
-        )?;
-        ret += reward as f64;
-        if last {
+        if actor.step(step)?.last {
             shared
                 .replay
                 .write()
                 .map_err(|_| crate::replay::PrefetchError::Poisoned)?
-                .add_episode(&episode)?;
+                .add_episode(actor.episode())?;
             let report = EpisodeReport {
-                ret,
-                length: episode.len() as u64,
+                ret: actor.episode_return(),
+                length: actor.episode().len() as u64,
                 seconds: started.elapsed().as_secs_f64(),
                 actor: setup.index,
-                rng: rng.clone(),
+                rng: actor.rng().clone(),
             };
             if tx.send(ActorMessage::Episode(report)).is_err() {
                 break; // the learner is gone
             }
-            env.reset(None)?;
-            episode.start(env.replay_obs())?;
-            (ret, started) = (0.0, Instant::now());
+            actor.reset(None)?;
+            started = Instant::now();
         }
     }
-    Ok(episode)
+    Ok(actor.episode().clone())
 }
 
-fn publish(shared: &Shared, policy: &Policy) -> Result<(), TrainError> {
-    let snapshot = Arc::new(policy.host_weights()?);
-    if let Ok(mut w) = shared.board.weights.lock() {
-        *w = snapshot;
+/// The learner's policy versions: each exported once (the ONNX `trainer export` writes for
+/// those weights), then compiled for the local actors and published to the remote ones.
+struct Versions {
+    exporter: PolicyVersions,
+    task: String,
+    checked: bool,
+    onnx: Vec<u8>,
+}
+
+impl Versions {
+    fn new(s: &Session) -> Result<Versions, TrainError> {
+        let mut versions = Versions {
+            exporter: PolicyVersions::new(s.config(), s.layout())?,
+            task: s.config().task.clone(),
+            checked: false,
+            onnx: Vec::new(),
+        };
+        versions.export(s)?;
+        Ok(versions)
     }
-    shared.board.version.fetch_add(1, Ordering::Release);
+
+    /// Exports the learner's policy now.
+    fn export(&mut self, s: &Session) -> Result<(), TrainError> {
+        let weights = s.agent().policy.host_weights()?;
+        self.onnx = self.exporter.onnx(&weights, s.frame())?;
+        Ok(())
+    }
+
+    /// The last export compiled for the native engine.
+    fn compile(&mut self) -> Result<Arc<runtime::PolicyModel>, TrainError> {
+        let opts = runtime::LoadOptions {
+            // The graph is the same for every version: checked against tract once.
+            verify: !self.checked,
+            ..runtime::LoadOptions::for_task(self.task.clone())
+        };
+        let name = std::path::Path::new("the learner's policy");
+        let model = runtime::PolicyModel::load_bytes(&self.onnx, name, &opts)?;
+        self.checked = true;
+        Ok(model)
+    }
+}
+
+/// Exports the learner's policy as a new version and hands it to the local actors (the board)
+/// and the remote ones (the broker).
+fn publish(
+    s: &Session,
+    versions: &mut Versions,
+    shared: &Shared,
+    remote: Option<&mut Remote>,
+) -> Result<(), TrainError> {
+    versions.export(s)?;
+    if s.config().actors > 0 {
+        let model = versions.compile()?;
+        if let Ok(mut m) = shared.board.model.lock() {
+            *m = Some(model);
+        }
+        shared.board.version.fetch_add(1, Ordering::Release);
+    }
+    if let Some(r) = remote {
+        r.version = policy_version(s);
+        r.broker.publish_policy(r.version, &versions.onnx)?;
+    }
     Ok(())
 }
 
@@ -182,8 +218,6 @@ fn handle(s: &mut Session, rx: &Receiver<ActorMessage>, shared: &Shared) -> Resu
 /// The learner's end of the broker and what it has taken in.
 struct Remote {
     broker: LearnerBroker,
-    /// Turns the learner's weights into the ONNX actors load.
-    versions: PolicyVersions,
     /// Version of the policy last published ([`policy_version`]).
     version: u64,
     /// Steps of one DMC episode (1000 frames): remote actors' lead over the ratio.
@@ -208,7 +242,12 @@ fn broker_run_id(s: &Session) -> String {
     format!("{}/{}", name(s.dir().parent()), name(Some(s.dir())))
 }
 
-fn open_remote(s: &mut Session, url: &str, stop: &StopRequest) -> Result<Remote, TrainError> {
+fn open_remote(
+    s: &mut Session,
+    url: &str,
+    stop: &StopRequest,
+    versions: &Versions,
+) -> Result<Remote, TrainError> {
     let shape = RunShape {
         run: s
             .broker_cursor()
@@ -224,7 +263,6 @@ fn open_remote(s: &mut Session, url: &str, stop: &StopRequest) -> Result<Remote,
         say: Some(s.progress().notes()),
     };
     let description = run_description(s.config())?;
-    let versions = PolicyVersions::new(s.config(), s.layout())?;
     let broker =
         LearnerBroker::open_watched(url, shape, description, s.broker_cursor().cloned(), watch)?;
     s.progress().note(&format!(
@@ -235,30 +273,29 @@ fn open_remote(s: &mut Session, url: &str, stop: &StopRequest) -> Result<Remote,
     ));
     let mut remote = Remote {
         broker,
-        versions,
         version: policy_version(s),
         episode_steps: 1000 / s.config().action_repeat as u64,
         episodes: 0,
         ingest_seconds: 0.0,
     };
-    remote.publish(s)?;
+    remote
+        .broker
+        .publish_policy(remote.version, &versions.onnx)?;
     Ok(remote)
-}
-
-impl Remote {
-    /// Publishes the learner's policy now as version [`Remote::version`].
-    fn publish(&mut self, s: &Session) -> Result<(), TrainError> {
-        let weights = s.agent().policy.host_weights()?;
-        let onnx = self.versions.onnx(&weights, s.frame())?;
-        Ok(self.broker.publish_policy(self.version, &onnx)?)
-    }
 }
 
 /// Takes the episodes remote actors sent into the replay and logs them; renews the heartbeat
 /// (republishing the policy to a broker that lost it) and publishes the rate limits.
-fn ingest(s: &mut Session, remote: &mut Remote, shared: &Shared) -> Result<(), TrainError> {
+fn ingest(
+    s: &mut Session,
+    remote: &mut Remote,
+    shared: &Shared,
+    versions: &Versions,
+) -> Result<(), TrainError> {
     if remote.broker.heartbeat_if_due()? {
-        remote.publish(s)?;
+        remote
+            .broker
+            .publish_policy(remote.version, &versions.onnx)?;
     }
     let started = Instant::now();
     let received = remote.broker.poll()?;
@@ -310,6 +347,11 @@ pub fn run(
     stop: &StopRequest,
 ) -> Result<(), TrainError> {
     let mut eval_seed = Some(s.env_seed(EVAL_STREAM));
+    let mut versions = Versions::new(s)?;
+    let first_model = match s.config().actors {
+        0 => None,
+        _ => Some(versions.compile()?),
+    };
     let shared = Arc::new(Shared {
         replay: Arc::clone(s.replay()),
         steps: AtomicU64::new(s.counters().global_step),
@@ -317,7 +359,7 @@ pub fn run(
         stop: AtomicBool::new(false),
         board: Board {
             version: AtomicU64::new(0),
-            weights: Mutex::new(Arc::new(s.agent().policy.host_weights()?)),
+            model: Mutex::new(first_model),
         },
     });
     let seed_steps = s.config().seed_steps();
@@ -332,7 +374,7 @@ pub fn run(
     // The broker first: an error here returns before any actor thread exists (a thread still
     // loading its env while the process exits crashed in the libraries' global destructors).
     let mut remote = match broker_url {
-        Some(url) => match open_remote(s, url, stop) {
+        Some(url) => match open_remote(s, url, stop, &versions) {
             Ok(r) => Some(r),
             Err(e) => {
                 if let TrainError::Broker(BrokerError::Interrupted { .. }) = e {
@@ -353,11 +395,12 @@ pub fn run(
         let setup = ActorSetup {
             index,
             config: s.config().clone(),
-            spec: cpu_spec,
-            schedule: s.schedule(),
+            exploration: Exploration {
+                schedule: s.schedule(),
+                seed_steps,
+            },
             rng: s.actor_rng(index).clone(),
             first_seed: s.env_seed(index as u64),
-            seed_steps,
             train_steps,
         };
         let for_actor = Arc::clone(&shared);
@@ -402,7 +445,7 @@ pub fn run(
                 return Ok(true);
             }
             if let Some(r) = remote.as_mut() {
-                ingest(s, r, &shared)?;
+                ingest(s, r, &shared, &versions)?;
             }
             handle(s, &rx, &shared)?;
             let steps = shared.steps.load(Ordering::Relaxed).min(train_steps);
@@ -454,11 +497,7 @@ pub fn run(
                 );
                 since_publish += 1;
                 if since_publish >= s.config().actor_sync_every {
-                    publish(&shared, &s.agent().policy)?;
-                    if let Some(r) = remote.as_mut() {
-                        r.version = policy_version(s);
-                        r.publish(s)?;
-                    }
+                    publish(s, &mut versions, &shared, remote.as_mut())?;
                     since_publish = 0;
                 }
             } else {
