@@ -289,6 +289,65 @@ fn wait_rows(runs: &Path, rows: usize, learner: &mut Child) {
 }
 
 #[test]
+fn a_pixel_run_goes_through_its_seed_phase_and_first_updates_with_a_runtime_actor() {
+    let server = RedisServer::start("pixel-run", None);
+    let runs = scratch("broker-pixels");
+    let url = server.url();
+    let mut learner = trainer()
+        .args(["train", "--task", "cartpole_swingup", "--obs", "pixels"])
+        .args([
+            "--frames",
+            "2400",
+            "--actors",
+            "0",
+            "--broker",
+            &url,
+            "--no-progress",
+        ])
+        .arg("--runs-dir")
+        .arg(&*runs)
+        .args([
+            "--set",
+            "seed_frames=800",
+            "--set",
+            "eval_every_frames=2400",
+        ])
+        .args(["--set", "eval_episodes=1", "--set", "save_gif=false"])
+        .args(common::TINY_PIXEL_AGENT)
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(runs.join("learner.log")).unwrap())
+        .spawn()
+        .expect("trainer train starts");
+    let actor_log = runs.join("actor.log");
+    let mut a = actor(&url, &actor_log, &[]);
+    let status = wait_exit(&mut learner, Duration::from_secs(600));
+    let learner_text = std::fs::read_to_string(runs.join("learner.log")).unwrap();
+    assert!(status.success(), "{learner_text}");
+    assert!(wait_exit(&mut a, Duration::from_secs(120)).success());
+    let dir = common::only_run(&runs, "cartpole_swingup").expect("the run");
+    let c = trainer::checkpoint::load(&dir.join("checkpoint.d3rq"))
+        .unwrap()
+        .state;
+    assert!(c.counters.updates > 0, "the learner trained on its frames");
+    // Episodes after the seed phase (400 steps) acted with a policy the learner had trained
+    // and published (version 1 is the untrained one of the run's start).
+    let text = std::fs::read_to_string(&actor_log).unwrap();
+    let versions: Vec<u64> = text
+        .lines()
+        .filter_map(|l| l.split("policy v").nth(1))
+        .filter_map(|rest| rest.split(',').next()?.parse().ok())
+        .collect();
+    assert!(versions.len() >= 2, "{text}");
+    assert!(versions.iter().any(|&v| v > 1), "{versions:?}\n{text}");
+    let (h, rows) = read_csv(&dir.join("train.csv"));
+    let returns = column(&h, &rows, "episode_return");
+    assert!(
+        returns.iter().all(|r| r.is_finite() && *r >= 0.0),
+        "{returns:?}"
+    );
+}
+
+#[test]
 fn a_learner_and_remote_actors_survive_a_killed_actor_and_a_broker_restart() {
     let mut server = RedisServer::start("faults", Some("pw"));
     let runs = scratch("broker-faults");

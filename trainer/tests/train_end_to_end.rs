@@ -24,18 +24,6 @@ fn args(runs: &std::path::Path, extra: &[&str]) -> Vec<String> {
     v
 }
 
-/// A pixel agent small enough for CI: tiny batch and networks, a small replay.
-const TINY_PIXEL_AGENT: &[&str] = &[
-    "--set",
-    "batch_size=8",
-    "--set",
-    "hidden_dim=32",
-    "--set",
-    "feature_dim=16",
-    "--set",
-    "replay_capacity=5000",
-];
-
 #[test]
 fn short_pixel_run_writes_every_artifact() {
     let runs = scratch("pixels");

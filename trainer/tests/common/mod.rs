@@ -12,6 +12,19 @@ pub fn trainer() -> Command {
     Command::new(env!("CARGO_BIN_EXE_trainer"))
 }
 
+/// A pixel agent small enough for CI: tiny batch and networks, a small replay.
+#[allow(dead_code)] // not every test binary trains pixels
+pub const TINY_PIXEL_AGENT: &[&str] = &[
+    "--set",
+    "batch_size=8",
+    "--set",
+    "hidden_dim=32",
+    "--set",
+    "feature_dim=16",
+    "--set",
+    "replay_capacity=5000",
+];
+
 /// The remote actor binary (the `actor` crate, no libtorch), built beside the trainer's:
 /// `cargo test --workspace` builds it (the actor crate has integration tests); alone,
 /// `cargo build -p actor` (with this profile's flags) first.
