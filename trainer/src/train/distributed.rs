@@ -35,6 +35,7 @@ use crate::replay::{Episode, Replay};
 use crate::rng::Rng;
 use crate::train::background_eval::BackgroundEval;
 use crate::train::error::TrainError;
+use crate::train::ratio_gate::RatioGate;
 use crate::train::session::{Session, EVAL_STREAM};
 use crate::train::stop::StopRequest;
 
@@ -434,12 +435,10 @@ pub fn run(
     // Ok(true): stopped on request.
     let result = (|| -> Result<bool, TrainError> {
         let mut since_publish = 0u64;
-        // The step at which updates became possible (the seed steps' end, or after a resume
-        // the replay's refill): the ratio counts from there, so nothing is owed in a burst.
-        let mut ready_since: Option<u64> = None;
-        let mut updates_since = 0u64;
+        let needed = seed_steps.max(s.config().nstep as u64 + 1);
         // Steps the actors may run beyond the learner's ratio before waiting.
         let slack = every * s.config().actors as u64;
+        let mut gate = RatioGate::new(every, slack, seed_steps, needed);
         loop {
             if stop.is_requested() {
                 return Ok(true);
@@ -465,36 +464,13 @@ pub fn run(
             if steps >= train_steps {
                 break;
             }
-            if ready_since.is_none() {
-                let replay_steps = s.replay().read().map(|r| r.steps_added()).unwrap_or(0);
-                let needed = seed_steps.max(s.config().nstep as u64 + 1);
-                if steps >= seed_steps && replay_steps >= needed {
-                    ready_since = Some(steps);
-                } else {
-                    // Only the steps the first update needs; more would run ahead of the ratio.
-                    let more = needed.saturating_sub(replay_steps);
-                    shared
-                        .allowed
-                        .store(seed_steps.max(steps + more) + slack, Ordering::Relaxed);
-                }
-            }
-            let Some(start) = ready_since else {
-                std::thread::sleep(Duration::from_micros(500));
-                continue;
-            };
-            // One update per `every` steps from `start`, the first at `start` itself.
-            let owed = (steps - start) / every + 1;
-            shared.allowed.store(
-                start + (updates_since + 1) * every + slack,
-                Ordering::Relaxed,
-            );
-            if updates_since < owed {
+            let turn = gate.turn(steps, || {
+                s.replay().read().map(|r| r.steps_added()).unwrap_or(0)
+            });
+            shared.allowed.store(turn.allowed, Ordering::Relaxed);
+            if turn.update {
                 s.update(&prefetcher)?;
-                updates_since += 1;
-                shared.allowed.store(
-                    start + (updates_since + 1) * every + slack,
-                    Ordering::Relaxed,
-                );
+                shared.allowed.store(gate.updated(), Ordering::Relaxed);
                 since_publish += 1;
                 if since_publish >= s.config().actor_sync_every {
                     publish(s, &mut versions, &shared, remote.as_mut())?;
@@ -516,52 +492,15 @@ pub fn run(
         Err(TrainError::Broker(BrokerError::Interrupted { .. })) => Ok(true),
         other => other,
     };
-    if let Err(TrainError::Broker(e)) = result {
-        // The broker stayed unreachable: keep what was learnt, as for a failed actor.
-        s.set_steps(shared.steps.load(Ordering::Relaxed));
-        return match s.checkpoint() {
-            Ok(()) => Err(TrainError::BrokerStopped {
-                message: e.to_string(),
-                frame: s.frame(),
-                dir: s.dir().to_path_buf(),
-            }),
-            Err(c) => {
-                s.progress().note(&format!("{e}"));
-                Err(c)
-            }
-        };
-    }
-    if let Err(TrainError::Evaluation(message)) = result {
-        // The evaluation's env or policy failed: the learner and the replay are intact.
-        s.set_steps(shared.steps.load(Ordering::Relaxed));
-        return match s.checkpoint() {
-            Ok(()) => Err(TrainError::EvaluationStopped {
-                message,
-                frame: s.frame(),
-                dir: s.dir().to_path_buf(),
-            }),
-            Err(e) => Err(TrainError::Evaluation(format!(
-                "{message}; the checkpoint after it failed too: {e}"
-            ))),
-        };
-    }
-    if let Err(TrainError::Actor { actor, message }) = result {
-        // An actor's env failed (a worker that crashed or hangs): the learner and the replay
-        // of whole episodes are intact, so keep them and let the run be resumed from here.
-        s.set_steps(shared.steps.load(Ordering::Relaxed));
-        return match s.checkpoint() {
-            Ok(()) => Err(TrainError::ActorStopped {
-                actor,
-                message,
-                frame: s.frame(),
-                dir: s.dir().to_path_buf(),
-            }),
-            Err(e) => Err(TrainError::Actor {
-                actor,
-                message: format!("{message}; the checkpoint after it failed too: {e}"),
-            }),
-        };
-    }
+    let result = match result {
+        // The broker stayed unreachable, an evaluation or an actor's env failed: the learner
+        // and the replay of whole episodes are intact, so keep them and say how to resume.
+        Err(e @ (TrainError::Broker(_) | TrainError::Evaluation(_) | TrainError::Actor { .. })) => {
+            s.set_steps(shared.steps.load(Ordering::Relaxed));
+            return Err(checkpoint_and_stop(s, e));
+        }
+        other => other,
+    };
     if result? {
         return stop_here(s, &rx, &shared, &in_progress, background, remote.as_mut());
     }
@@ -589,6 +528,45 @@ pub fn run(
     s.join_gif_writer();
     s.progress().finish();
     Ok(())
+}
+
+/// The error a run ends with after `failure` left the learner and the replay intact: the
+/// checkpoint is written first, and the error names where to resume (or, if the checkpoint
+/// failed too, says both).
+fn checkpoint_and_stop(s: &mut Session, failure: TrainError) -> TrainError {
+    let saved = s.checkpoint();
+    let (frame, dir) = (s.frame(), s.dir().to_path_buf());
+    match (failure, saved) {
+        (TrainError::Broker(e), Ok(())) => TrainError::BrokerStopped {
+            message: e.to_string(),
+            frame,
+            dir,
+        },
+        (TrainError::Broker(e), Err(c)) => {
+            s.progress().note(&format!("{e}"));
+            c
+        }
+        (TrainError::Evaluation(message), Ok(())) => TrainError::EvaluationStopped {
+            message,
+            frame,
+            dir,
+        },
+        (TrainError::Evaluation(message), Err(e)) => TrainError::Evaluation(format!(
+            "{message}; the checkpoint after it failed too: {e}"
+        )),
+        (TrainError::Actor { actor, message }, Ok(())) => TrainError::ActorStopped {
+            actor,
+            message,
+            frame,
+            dir,
+        },
+        (TrainError::Actor { actor, message }, Err(e)) => TrainError::Actor {
+            actor,
+            message: format!("{message}; the checkpoint after it failed too: {e}"),
+        },
+        // Other failures are not kept from: the caller passes only the three above.
+        (other, _) => other,
+    }
 }
 
 /// Ends a run asked to stop, its actors joined: logs the episodes they finished, puts those in

@@ -9,6 +9,7 @@ mod distributed;
 pub mod error;
 pub mod eval;
 mod progress;
+mod ratio_gate;
 mod replay_budget;
 mod run_logs;
 pub mod session;
