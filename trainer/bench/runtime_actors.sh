@@ -3,7 +3,8 @@
 # frames, batch 128, hidden 256, evaluation every 2k frames over 5 episodes) twice with the same
 # seed: the learner with `--actors 0 --broker URL` and two `actor` processes (the acting core on
 # the runtime's native engine, each policy version the learner's exported ONNX), and the learner
-# with `--actors 2` (two in-process actor threads acting with libtorch). Prints both evaluation curves (frame, return) and the wall
+# with `--actors 2` (two in-process actor threads, on the runtime too since protocol 3; TRAINER
+# of an older build gives its libtorch threads). Prints both evaluation curves (frame, return) and the wall
 # times. Starts its own redis-server on a free loopback port. Not CI: minutes.
 #
 # Environment: TRAINER (target/release/trainer), ACTOR (target/release/actor), SEED (1),
@@ -40,10 +41,10 @@ wait $a1 $a2 || true
 runtime_dir=$(tail -1 "$work/runtime.out")
 
 start=$(date +%s.%N)
-libtorch_dir=$("$trainer" train "${common[@]}" --actors 2 --runs-dir "$work/libtorch" 2>"$work/libtorch.log" | tail -1)
-libtorch_wall=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN {print b - a}')
+local_dir=$("$trainer" train "${common[@]}" --actors 2 --runs-dir "$work/local" 2>"$work/local.log" | tail -1)
+local_wall=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN {print b - a}')
 
 echo "seed $seed; evaluation return by frame (5 episodes each)"
 printf "2 runtime actors (remote, --actors 0 --broker), %.0f s: %s\n" "$runtime_wall" "$(curve "$runtime_dir")"
-printf "2 libtorch actor threads (--actors 2), %.0f s: %s\n" "$libtorch_wall" "$(curve "$libtorch_dir")"
+printf "2 local actor threads (--actors 2), %.0f s: %s\n" "$local_wall" "$(curve "$local_dir")"
 rm -rf "$work"
