@@ -3,11 +3,14 @@
 //! runtime's native engine — and sends whole episodes back. It links no libtorch: what an
 //! actor machine installs is this binary, MuJoCo and the task models.
 //!
-//! Rooms: [`remote`] (join, rate limits, policy versions, the acting loop), [`error`].
+//! Rooms: [`remote`] (the acting loop, policy versions onto the runtime), `join` (the run on
+//! the broker: joining, the rate limiter's gate, fetching a version, sending an episode),
+//! [`error`].
 
 #![warn(missing_docs)]
 
 pub mod error;
+mod join;
 pub mod remote;
 
 pub use error::ActorError;
