@@ -54,6 +54,22 @@ struct D3rqPolicy *d3rq_policy_load(const char *path, const char *task);
 struct D3rqPolicy *d3rq_policy_load_with(const char *path, const char *task, uint32_t flags);
 
 /*
+ Loads an ONNX policy from `len` bytes at `bytes` already in memory (a policy version a
+ learner published, say), `name` (UTF-8; NULL: "policy bytes") standing for its path in
+ errors. `task` and `flags` as for `d3rq_policy_load_with`. The bytes are not kept: free
+ or reuse them after the call. Returns NULL on failure.
+
+ # Safety
+ `bytes` points to `len` readable bytes (or is NULL, refused); `name` and `task` are NULL
+ or NUL-terminated strings.
+ */
+struct D3rqPolicy *d3rq_policy_load_bytes(const uint8_t *bytes,
+                                          size_t len,
+                                          const char *name,
+                                          const char *task,
+                                          uint32_t flags);
+
+/*
  Elements in one observation (0 if `policy` is NULL).
 
  # Safety

@@ -1,4 +1,5 @@
-//! The C library of d3rq's policy runtime (`libd3rq_runtime.so`): load a policy, act,
+//! The C library of d3rq's policy runtime (`libd3rq_runtime.so`): load a policy (from a file
+//! or from bytes in memory), act,
 //! free, read the last error. Declared in `runtime-c/include/d3rq_runtime.h` (generated from
 //! this file by cbindgen; the `c_header_is_current` test fails when they drift apart). Rust
 //! programs use the `runtime` crate directly.
@@ -98,27 +99,68 @@ pub unsafe extern "C" fn d3rq_policy_load_with(
         let path = unsafe { opt_str(path, "path") }?.ok_or("path is NULL")?;
         // SAFETY: as above.
         let task = unsafe { opt_str(task, "task") }?;
-        let unknown = flags & !D3RQ_LOAD_BF16_DENSE_WEIGHTS;
-        if unknown != 0 {
-            return Err(format!(
-                "unknown load flags {unknown:#x} (known: D3RQ_LOAD_BF16_DENSE_WEIGHTS = 1)"
-            ));
-        }
-        let opts = LoadOptions {
-            task: task.map(str::to_string),
-            dense_weights: if flags & D3RQ_LOAD_BF16_DENSE_WEIGHTS != 0 {
-                WeightPrecision::Bf16
-            } else {
-                WeightPrecision::F32
-            },
-            ..LoadOptions::default()
-        };
+        let opts = load_options(task, flags)?;
         let policy = Policy::load_with(path, &opts).map_err(|e| e.to_string())?;
-        Ok(Box::into_raw(Box::new(D3rqPolicy {
-            policy,
-            description: CString::default(),
-        })))
+        Ok(handle(policy))
     })
+}
+
+/// Loads an ONNX policy from `len` bytes at `bytes` already in memory (a policy version a
+/// learner published, say), `name` (UTF-8; NULL: "policy bytes") standing for its path in
+/// errors. `task` and `flags` as for `d3rq_policy_load_with`. The bytes are not kept: free
+/// or reuse them after the call. Returns NULL on failure.
+///
+/// # Safety
+/// `bytes` points to `len` readable bytes (or is NULL, refused); `name` and `task` are NULL
+/// or NUL-terminated strings.
+#[no_mangle]
+pub unsafe extern "C" fn d3rq_policy_load_bytes(
+    bytes: *const u8,
+    len: usize,
+    name: *const c_char,
+    task: *const c_char,
+    flags: u32,
+) -> *mut D3rqPolicy {
+    guard(std::ptr::null_mut(), || {
+        if bytes.is_null() {
+            return Err("bytes is NULL".into());
+        }
+        // SAFETY: the caller guarantees `len` readable bytes at `bytes`, not NULL (checked).
+        let bytes = unsafe { std::slice::from_raw_parts(bytes, len) };
+        // SAFETY: forwarded from this function's contract.
+        let name = unsafe { opt_str(name, "name") }?.unwrap_or("policy bytes");
+        // SAFETY: as above.
+        let task = unsafe { opt_str(task, "task") }?;
+        let opts = load_options(task, flags)?;
+        let policy = Policy::load_bytes(bytes, name, &opts).map_err(|e| e.to_string())?;
+        Ok(handle(policy))
+    })
+}
+
+/// The options of `flags` for `task`, unknown bits refused.
+fn load_options(task: Option<&str>, flags: u32) -> Result<LoadOptions, String> {
+    let unknown = flags & !D3RQ_LOAD_BF16_DENSE_WEIGHTS;
+    if unknown != 0 {
+        return Err(format!(
+            "unknown load flags {unknown:#x} (known: D3RQ_LOAD_BF16_DENSE_WEIGHTS = 1)"
+        ));
+    }
+    Ok(LoadOptions {
+        task: task.map(str::to_string),
+        dense_weights: if flags & D3RQ_LOAD_BF16_DENSE_WEIGHTS != 0 {
+            WeightPrecision::Bf16
+        } else {
+            WeightPrecision::F32
+        },
+        ..LoadOptions::default()
+    })
+}
+
+fn handle(policy: Policy) -> *mut D3rqPolicy {
+    Box::into_raw(Box::new(D3rqPolicy {
+        policy,
+        description: CString::default(),
+    }))
 }
 
 /// Elements in one observation (0 if `policy` is NULL).

@@ -254,3 +254,78 @@ fn bf16_dense_weights_load_through_the_flag_act_close_to_f32_and_are_described()
         d3rq_policy_free(bf16);
     }
 }
+
+#[test]
+fn a_policy_loads_from_bytes_in_memory_and_acts_as_from_its_file() {
+    use d3rq_runtime::*;
+    let model = shipped_pixel_policy();
+    let bytes = std::fs::read(model.to_str().unwrap()).unwrap();
+    let name = std::ffi::CString::new("policy version 7").unwrap();
+    let error = || {
+        // SAFETY: d3rq_last_error returns a valid NUL-terminated string of this thread.
+        unsafe { std::ffi::CStr::from_ptr(d3rq_last_error()) }
+            .to_string_lossy()
+            .into_owned()
+    };
+    // SAFETY: `bytes` holds `bytes.len()` readable bytes and outlives each call; the strings
+    // are NUL-terminated or NULL; buffers have the lengths given; each handle is freed once.
+    unsafe {
+        let from_file = d3rq_policy_load(model.as_ptr(), std::ptr::null());
+        let from_bytes = d3rq_policy_load_bytes(
+            bytes.as_ptr(),
+            bytes.len(),
+            name.as_ptr(),
+            std::ptr::null(),
+            0,
+        );
+        assert!(!from_file.is_null() && !from_bytes.is_null(), "{}", error());
+        let n = d3rq_policy_obs_len(from_bytes);
+        assert_eq!(n, d3rq_policy_obs_len(from_file));
+        let obs: Vec<u8> = (0..n).map(|i| (i * 13 % 251) as u8).collect();
+        let (mut a, mut b) = ([0f32; 1], [0f32; 1]);
+        assert_eq!(
+            d3rq_policy_act_u8(from_file, obs.as_ptr(), n, a.as_mut_ptr(), 1),
+            D3RQ_OK
+        );
+        assert_eq!(
+            d3rq_policy_act_u8(from_bytes, obs.as_ptr(), n, b.as_mut_ptr(), 1),
+            D3RQ_OK
+        );
+        assert_eq!(a, b);
+        d3rq_policy_free(from_file);
+        d3rq_policy_free(from_bytes);
+
+        // Refused with the reason, and the name standing for the path.
+        let null = d3rq_policy_load_bytes(std::ptr::null(), 10, name.as_ptr(), std::ptr::null(), 0);
+        assert!(null.is_null());
+        assert!(error().contains("bytes is NULL"), "{}", error());
+        let torn = d3rq_policy_load_bytes(
+            bytes.as_ptr(),
+            bytes.len() / 2,
+            name.as_ptr(),
+            std::ptr::null(),
+            0,
+        );
+        assert!(torn.is_null());
+        assert!(error().contains("policy version 7"), "{}", error());
+        let wrong_task = std::ffi::CString::new("walker_walk").unwrap();
+        let other = d3rq_policy_load_bytes(
+            bytes.as_ptr(),
+            bytes.len(),
+            std::ptr::null(),
+            wrong_task.as_ptr(),
+            0,
+        );
+        assert!(other.is_null());
+        assert!(error().contains("walker_walk"), "{}", error());
+        let flags = d3rq_policy_load_bytes(
+            bytes.as_ptr(),
+            bytes.len(),
+            std::ptr::null(),
+            std::ptr::null(),
+            6,
+        );
+        assert!(flags.is_null());
+        assert!(error().contains("unknown load flags 0x6"), "{}", error());
+    }
+}

@@ -38,6 +38,11 @@ fn actor(url: &str, log: &Path, extra: &[&str]) -> Child {
         .expect("the actor starts")
 }
 
+/// The learner's side of a run on the broker, without a learner (the test plays it).
+fn open_learner(url: &str, shape: RunShape, config: &Config) -> LearnerBroker {
+    LearnerBroker::open(url, shape, run_description(config).unwrap(), None).unwrap()
+}
+
 fn wait_exit(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
     let start = Instant::now();
     loop {
@@ -69,14 +74,8 @@ fn pixel_frames_arrive_byte_identical() {
         action_dim: env.action_dim(),
     };
     drop(env);
-    let mut learner = LearnerBroker::open(
-        &server.url(),
-        shape,
-        run_description(&config).unwrap(),
-        None,
-    )
-    .unwrap();
-    // Seed phase: the actor acts uniformly at random and needs no weights.
+    let mut learner = open_learner(&server.url(), shape, &config);
+    // Seed phase: the actor acts uniformly at random and needs no policy.
     learner.publish_limits(0, u64::MAX).unwrap();
     let dir = scratch("broker-pixels");
     let mut child = actor(&server.url(), &dir.join("actor.log"), &[]);
@@ -140,13 +139,7 @@ fn actors_leave_when_the_learner_is_gone_and_a_wrong_password_is_refused() {
         layout: trainer::obs_shape::ObsShape::State { dim: 5 },
         action_dim: 1,
     };
-    let mut learner = LearnerBroker::open(
-        &server.url(),
-        shape,
-        run_description(&config).unwrap(),
-        None,
-    )
-    .unwrap();
+    let mut learner = open_learner(&server.url(), shape, &config);
     learner.publish_limits(0, 0).unwrap(); // the actor must wait
     let dir = scratch("broker-gone");
     let log = dir.join("actor.log");
