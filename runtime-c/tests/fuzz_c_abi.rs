@@ -1,5 +1,6 @@
 //! Fuzzing the C ABI: sequences of calls decoded from mutated bytes (load good, garbage,
-//! missing and non-UTF-8 paths with and without a task; act with NULL handles, NULL or short
+//! missing and non-UTF-8 paths with and without a task; load from bytes in memory, whole,
+//! cut short or with a byte changed; act with NULL handles, NULL or short
 //! or long observation buffers, NULL or short action buffers, the wrong element type; query;
 //! free). Every call must return its error value with a message, never crash, and a failed
 //! act must leave the caller's action buffer untouched. Buffers always have the length the
@@ -20,6 +21,7 @@ static ALLOC: CappedAlloc = CappedAlloc::new(1 << 30);
 
 struct Files {
     good: CString,
+    good_bytes: Vec<u8>,
     garbage: CString,
     missing: CString,
     not_utf8: CString,
@@ -32,6 +34,7 @@ fn files(dir: &std::path::Path) -> Files {
     std::fs::write(&garbage, b"\x08\x01\x12\xff\xff\xff\xff\x0f not onnx").unwrap();
     let c = |p: &std::path::Path| CString::new(p.to_str().unwrap()).unwrap();
     Files {
+        good_bytes: std::fs::read(&good).unwrap(),
         good: c(&good),
         garbage: c(&garbage),
         missing: c(&dir.join("missing.onnx")),
@@ -64,7 +67,7 @@ fn run_calls(files: &Files, bytes: &[u8]) -> Outcome {
         } else {
             handles[a as usize % handles.len()]
         };
-        match op % 6 {
+        match op % 7 {
             0 => {
                 let path: *const c_char = match a % 5 {
                     0 => files.good.as_ptr(),
@@ -106,7 +109,7 @@ fn run_calls(files: &Files, bytes: &[u8]) -> Outcome {
                 } else {
                     action.as_mut_ptr()
                 };
-                let rc = if op % 6 == 1 {
+                let rc = if op % 7 == 1 {
                     let obs = vec![0.5f32; obs_len];
                     let obs_ptr = if b % 11 == 0 {
                         std::ptr::null()
@@ -167,6 +170,47 @@ fn run_calls(files: &Files, bytes: &[u8]) -> Outcome {
                 let line = unsafe { CStr::from_ptr(d3rq_policy_describe(handle)) };
                 assert_eq!(line.is_empty(), handle.is_null(), "{line:?}");
             }
+            6 => {
+                // The good file's bytes: whole (a % 4 == 0), cut at a fraction, or one byte
+                // changed at a place b picks.
+                let mut bytes = files.good_bytes.clone();
+                match a % 4 {
+                    0 => {}
+                    1 => bytes.truncate(bytes.len() * b as usize / 256),
+                    _ => {
+                        let at = (b as usize * 7919 + a as usize) % bytes.len();
+                        bytes[at] ^= 1 << (a % 8);
+                    }
+                }
+                let whole = a % 4 == 0;
+                // SAFETY: bytes holds bytes.len() readable bytes for the call; name and task
+                // are NULL.
+                let h = unsafe {
+                    d3rq_policy_load_bytes(
+                        bytes.as_ptr(),
+                        bytes.len(),
+                        std::ptr::null(),
+                        std::ptr::null(),
+                        0,
+                    )
+                };
+                if h.is_null() {
+                    assert!(!whole, "the good bytes did not load: {}", last_error());
+                    assert!(!last_error().is_empty(), "a failed load leaves a message");
+                } else if whole {
+                    handles.push(h);
+                } else {
+                    // A changed byte may still make a loadable policy (a weight's bit: its
+                    // actions may then be anything, even refused as NaN), so it is queried
+                    // and freed, not acted with.
+                    // SAFETY: h is live, used by this thread only, and freed once here.
+                    unsafe {
+                        let _ = (d3rq_policy_obs_len(h), d3rq_policy_action_dim(h));
+                        let _ = CStr::from_ptr(d3rq_policy_describe(h));
+                        d3rq_policy_free(h);
+                    }
+                }
+            }
             4 if !handles.is_empty() => {
                 let h = handles.swap_remove(a as usize % handles.len());
                 // SAFETY: h is live and removed from the list, so it is never used again.
@@ -191,11 +235,13 @@ fn run_calls(files: &Files, bytes: &[u8]) -> Outcome {
 fn c_abi_call_sequences_never_crash() {
     let dir = scratch("fuzz-c-abi");
     let files = files(&dir);
-    // Seeds: load and act right; query a NULL handle; load then free twice over.
+    // Seeds: load and act right; query a NULL handle; load then free twice over; load from
+    // bytes (whole, then cut, then changed) and act.
     let corpus = vec![
         vec![0, 0, 1, 1, 1, 2, 3, 1, 0, 4, 0, 0],
         vec![3, 0, 0, 5, 0, 0],
         vec![0, 0, 0, 0, 0, 1, 1, 2, 7, 4, 1, 0, 4, 0, 0],
+        vec![6, 0, 0, 1, 1, 2, 6, 1, 128, 6, 2, 77, 3, 1, 0],
     ];
     let report = Campaign::new("c-abi", 20)
         .allocator(&ALLOC)
