@@ -111,9 +111,13 @@ fn dispatch(command: Command) -> Result<()> {
         Command::Train(args) => cli::train_cmd::run(args)?,
         Command::Actor { args } => anyhow::bail!(
             "the remote actor is its own binary now, with no libtorch: `actor {}` (build it \
-             with `cargo build --release -p actor`: target/release/actor; trainer/README, \
+             with `cargo build --release -p actor`: target/release/actor; README, \
              \"On many machines\")",
-            args.join(" ")
+            // Its one renamed flag, so the line can be copied as it is.
+            args.iter()
+                .map(|a| a.replace("--weights-every", "--policy-every"))
+                .collect::<Vec<_>>()
+                .join(" ")
         ),
         Command::Config(args) => {
             let config = Config::resolve(&args.layers())?;

@@ -363,3 +363,19 @@ fn an_actor_given_an_unknown_run_id_says_it_was_not_found() {
         "{e}"
     );
 }
+
+#[test]
+fn trainer_actor_says_where_the_actor_went() {
+    let e = fails(&[
+        "actor",
+        "--broker",
+        "redis://127.0.0.1:1/0",
+        "--weights-every",
+        "1",
+    ]);
+    assert!(
+        e.contains("`actor --broker redis://127.0.0.1:1/0 --policy-every 1`")
+            && e.contains("cargo build --release -p actor"),
+        "{e}"
+    );
+}
