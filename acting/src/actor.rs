@@ -5,7 +5,7 @@
 
 use crate::env::{AgentEnv, EnvError, HostObs};
 use crate::episode::{Episode, EpisodeShapeError};
-use crate::explore::explore;
+use crate::explore::explore_into;
 use crate::rng::Rng;
 use crate::schedule::Schedule;
 
@@ -62,6 +62,8 @@ pub struct Actor {
     rng: Rng,
     episode: Episode,
     episode_return: f64,
+    /// The action of the step being taken (one buffer: a step allocates nothing).
+    action: Vec<f32>,
 }
 
 impl Actor {
@@ -75,6 +77,7 @@ impl Actor {
             rng,
             episode,
             episode_return: 0.0,
+            action: Vec::new(),
         }
     }
 
@@ -135,23 +138,36 @@ impl Actor {
     /// phase): the training action, the env step and its record in the episode.
     pub fn step(&mut self, step: u64) -> Result<Stepped, ActError> {
         let e = self.exploration;
-        let mean = if step >= e.seed_steps {
-            self.mean()?
-        } else {
-            None
+        let action_dim = self.env.action_dim();
+        // The policy's output is read in place (no copy) and the action written into the
+        // actor's one buffer.
+        let mean = match self.policy.as_mut() {
+            Some((policy, version)) if step >= e.seed_steps => {
+                let out = match self.env.observation() {
+                    HostObs::Pixels(p) => policy.act(p),
+                    HostObs::State(s) => policy.act(s),
+                };
+                Some(out.map_err(|source| ActError::Policy {
+                    version: *version,
+                    source,
+                })?)
+            }
+            _ => None,
         };
-        let action = explore(
-            mean.as_deref(),
-            self.env.action_dim(),
+        explore_into(
+            mean,
+            action_dim,
             step,
             e.seed_steps,
             e.schedule.value(step),
             &mut self.rng,
+            &mut self.action,
         );
-        match self.env.step(&action) {
+        let action = &self.action;
+        match self.env.step(action) {
             Ok(out) => {
                 self.episode
-                    .push(&action, out.reward, out.discount, self.env.replay_obs())?;
+                    .push(action, out.reward, out.discount, self.env.replay_obs())?;
                 self.episode_return += f64::from(out.reward);
                 Ok(Stepped {
                     reward: out.reward,

@@ -13,14 +13,28 @@ pub fn explore(
     std: f64,
     rng: &mut Rng,
 ) -> Vec<f32> {
+    let mut action = Vec::with_capacity(action_dim);
+    explore_into(mean, action_dim, step, seed_steps, std, rng, &mut action);
+    action
+}
+
+/// [`explore`] into `action` (cleared first), for a loop that keeps one buffer.
+pub fn explore_into(
+    mean: Option<&[f32]>,
+    action_dim: usize,
+    step: u64,
+    seed_steps: u64,
+    std: f64,
+    rng: &mut Rng,
+    action: &mut Vec<f32>,
+) {
+    action.clear();
     match mean {
-        Some(mu) if step >= seed_steps => mu
-            .iter()
-            .map(|&m| (m as f64 + std * rng.normal()).clamp(-1.0, 1.0) as f32)
-            .collect(),
-        _ => (0..action_dim)
-            .map(|_| rng.uniform_range(-1.0, 1.0) as f32)
-            .collect(),
+        Some(mu) if step >= seed_steps => action.extend(
+            mu.iter()
+                .map(|&m| (m as f64 + std * rng.normal()).clamp(-1.0, 1.0) as f32),
+        ),
+        _ => action.extend((0..action_dim).map(|_| rng.uniform_range(-1.0, 1.0) as f32)),
     }
 }
 
