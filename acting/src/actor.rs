@@ -120,18 +120,12 @@ impl Actor {
 
     /// The policy's mean action on the current observation (None before a policy is set).
     pub fn mean(&mut self) -> Result<Option<Vec<f32>>, ActError> {
-        let Some((policy, version)) = self.policy.as_mut() else {
-            return Ok(None);
-        };
-        let out = match self.env.observation() {
-            HostObs::Pixels(p) => policy.act(p),
-            HostObs::State(s) => policy.act(s),
-        };
-        out.map(|a| Some(a.to_vec()))
-            .map_err(|source| ActError::Policy {
-                version: *version,
-                source,
-            })
+        match self.policy.as_mut() {
+            Some((policy, version)) => Ok(Some(
+                act_on(policy, *version, self.env.observation())?.to_vec(),
+            )),
+            None => Ok(None),
+        }
     }
 
     /// One exploring step at agent step `step` (the run's count, which sets σ and the seed
@@ -143,14 +137,7 @@ impl Actor {
         // actor's one buffer.
         let mean = match self.policy.as_mut() {
             Some((policy, version)) if step >= e.seed_steps => {
-                let out = match self.env.observation() {
-                    HostObs::Pixels(p) => policy.act(p),
-                    HostObs::State(s) => policy.act(s),
-                };
-                Some(out.map_err(|source| ActError::Policy {
-                    version: *version,
-                    source,
-                })?)
+                Some(act_on(policy, *version, self.env.observation())?)
             }
             _ => None,
         };
@@ -203,4 +190,17 @@ impl Actor {
     pub fn rng(&self) -> &Rng {
         &self.rng
     }
+}
+
+/// `policy`'s action on `obs`, read in place; its error names `version`.
+fn act_on<'p>(
+    policy: &'p mut runtime::Policy,
+    version: u64,
+    obs: HostObs<'_>,
+) -> Result<&'p [f32], ActError> {
+    let out = match obs {
+        HostObs::Pixels(p) => policy.act(p),
+        HostObs::State(s) => policy.act(s),
+    };
+    out.map_err(|source| ActError::Policy { version, source })
 }
