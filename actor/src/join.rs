@@ -1,5 +1,6 @@
 //! An actor's side of a run on the broker: joining it (the run id, the protocol version, the
-//! actors' setup), the rate limiter's gate before each episode, the newest policy version,
+//! actors' setup), the rate limiter's gate before each episode and within it (with the
+//! actor's progress report), the newest policy version,
 //! and sending an episode.
 
 use std::collections::HashMap;
@@ -33,7 +34,8 @@ pub(crate) struct Joined {
 }
 
 pub(crate) enum Gate {
-    /// Start an episode; this many steps were taken before it (by the learner or in the stream).
+    /// Go on acting; this many steps are counted so far (taken in by the learner, and those
+    /// in the stream and in episodes in progress as it last read them).
     Go(u64),
     Finished,
 }
@@ -149,31 +151,41 @@ impl Joined {
         ))
     }
 
-    /// Waits until the learner lets actors start an episode, or the run is over.
-    pub(crate) fn gate(&mut self, log: &mut dyn FnMut(&str)) -> Result<Gate, ActorError> {
+    /// Waits until the learner's rate limiter lets actors take more steps, or the run is over.
+    /// `progress` (actor id, steps of its episode in progress) is reported first: the learner
+    /// counts those steps ([`broker::pace`]). Polls fast at first (the learner frees room with
+    /// each update), then every 50 ms.
+    pub(crate) fn gate(
+        &mut self,
+        progress: Option<(u64, u64)>,
+        log: &mut dyn FnMut(&str),
+    ) -> Result<Gate, ActorError> {
         let mut gone_since: Option<Instant> = None;
         let mut reported: Option<Instant> = None;
+        let mut poll = Duration::from_millis(1);
+        let mut report = progress;
         loop {
             let keys = self.keys.clone();
-            type Reply = (
-                Option<String>,
-                Option<u64>,
-                Option<u64>,
-                Option<u64>,
-                Option<u64>,
-                bool,
-            );
-            let (state, steps, remote, allowed, sent, alive): Reply =
+            // Starting an episode or going on within one: each has its bound.
+            let bound = if progress.is_some() {
+                "within"
+            } else {
+                "allowed"
+            };
+            type Reply = (Option<String>, Option<u64>, Option<u64>, bool);
+            let (state, steps, allowed, alive): Reply =
                 self.link.call("reading the rate limits", |c| {
-                    redis::pipe()
-                        .hget(keys.meta(), meta::STATE)
+                    let mut p = redis::pipe();
+                    if let Some((actor, steps)) = report {
+                        p.hset(keys.acting(), actor, steps).ignore();
+                    }
+                    p.hget(keys.meta(), meta::STATE)
                         .hget(keys.limits(), "steps")
-                        .hget(keys.limits(), "remote")
-                        .hget(keys.limits(), "allowed")
-                        .get(keys.sent_steps())
+                        .hget(keys.limits(), bound)
                         .exists(keys.alive())
                         .query(c)
                 })?;
+            report = None;
             if state.as_deref() == Some(meta::FINISHED) {
                 return Ok(Gate::Finished);
             }
@@ -181,10 +193,8 @@ impl Joined {
                 gone_since = None;
                 reported = None;
                 if let (Some(steps), Some(allowed)) = (steps, allowed) {
-                    // Episodes sent but not yet taken in count against the bound too.
-                    let in_stream = sent.unwrap_or(0).saturating_sub(remote.unwrap_or(0));
-                    if steps + in_stream < allowed {
-                        return Ok(Gate::Go(steps + in_stream));
+                    if steps < allowed {
+                        return Ok(Gate::Go(steps));
                     }
                 }
             } else {
@@ -207,7 +217,8 @@ impl Joined {
                     .into());
                 }
             }
-            std::thread::sleep(POLL);
+            std::thread::sleep(poll);
+            poll = (poll * 2).min(POLL);
         }
     }
 
@@ -233,7 +244,18 @@ impl Joined {
         Ok(Some((load.load(version, onnx)?, version)))
     }
 
-    pub(crate) fn send(&mut self, message: &[u8], steps: u64) -> Result<(), ActorError> {
-        Ok(send_episode(&mut self.link, &self.keys, message, steps)?)
+    pub(crate) fn send(
+        &mut self,
+        actor: u64,
+        message: &[u8],
+        steps: u64,
+    ) -> Result<(), ActorError> {
+        Ok(send_episode(
+            &mut self.link,
+            &self.keys,
+            actor,
+            message,
+            steps,
+        )?)
     }
 }

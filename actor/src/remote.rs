@@ -3,15 +3,16 @@
 //! seed stream, acts with the newest published policy version — the ONNX `trainer export`
 //! writes, on the runtime's native engine, through the acting core ([`acting::Actor`]), so
 //! what acts is what is deployed — and sends each finished episode as one stream entry (so a
-//! kill mid-episode leaves nothing partial). It waits while the learner's rate limiter says
-//! the actors are ahead, and exits when the run finishes or the learner has been gone for the
-//! timeout.
+//! kill mid-episode leaves nothing partial). It reports its progress every few steps and
+//! waits while the learner's rate limiter says the actors are ahead ([`broker::pace`]), and
+//! exits when the run finishes or the learner has been gone for the timeout.
 
 use std::time::{Duration, Instant};
 
 use acting::env::make_env;
 use acting::rng::Rng;
 use acting::Actor;
+use broker::pace::REPORT_EVERY;
 use broker::setup::REMOTE_SEED_STREAMS;
 use broker::wire::{encode_episode, EpisodeInfo, RunShape};
 use broker::BrokerError;
@@ -92,23 +93,24 @@ pub fn run_actor(
         setup.task,
         setup.obs
     ));
+    let finished = |joined: Joined, sent: u64, log: &mut dyn FnMut(&str)| {
+        log(&format!(
+            "run {} finished; actor {actor} sent {sent} episodes",
+            joined.run
+        ));
+        ActorSummary {
+            run: joined.run,
+            actor,
+            episodes: sent,
+        }
+    };
     loop {
         for note in joined.link.take_notes() {
             log(&note);
         }
-        let received = match joined.gate(log)? {
+        let received = match joined.gate(None, log)? {
             Gate::Go(steps) => steps,
-            Gate::Finished => {
-                log(&format!(
-                    "run {} finished; actor {actor} sent {sent} episodes",
-                    joined.run
-                ));
-                return Ok(ActorSummary {
-                    run: joined.run,
-                    actor,
-                    episodes: sent,
-                });
-            }
+            Gate::Finished => return Ok(finished(joined, sent, log)),
         };
         if let Some((policy, v)) = joined.newer_policy(version, &mut loader)? {
             acting.set_policy(policy, v)?;
@@ -124,6 +126,13 @@ pub fn run_actor(
         acting.reset(first_seed.take())?;
         let mut t = 0u64;
         loop {
+            if t > 0 && t.is_multiple_of(REPORT_EVERY) {
+                // Held to the learner's ratio within the episode, as local actors are.
+                if let Gate::Finished = joined.gate(Some((actor, t)), log)? {
+                    return Ok(finished(joined, sent, log));
+                }
+            }
+            // The exploration schedule's step: from the count at the episode's start.
             let step = received + t;
             if checked.elapsed() >= options.policy_every {
                 checked = Instant::now();
@@ -152,7 +161,7 @@ pub fn run_actor(
             policy_version: version,
         };
         let message = encode_episode(&shape, episode, info);
-        joined.send(&message, episode.len() as u64)?;
+        joined.send(actor, &message, episode.len() as u64)?;
         log(&format!(
             "actor {actor}: episode {sent} return {ret:.1} ({} steps, {:.1} s, policy v{version}, {:.2} MB sent)",
             episode.len(),

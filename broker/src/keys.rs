@@ -40,16 +40,23 @@ impl RunKeys {
         self.key("policy")
     }
 
-    /// Hash: `steps` (all actors' steps the learner took in), `remote` (of those, the steps of
-    /// remote actors) and `allowed` (the rate limiter's bound).
+    /// Hash: `steps` (all actors' steps the learner counts: taken in, in the stream, and in
+    /// episodes in progress) and the rate limiter's bounds on them, `allowed` (to start an
+    /// episode) and `within` (to go on within one).
     pub fn limits(&self) -> String {
         self.key("limits")
     }
 
     /// Counter: steps remote actors sent (raised with each episode, in the same transaction),
-    /// so that actors see the episodes still in the stream.
+    /// so that the learner counts the episodes still in the stream.
     pub fn sent_steps(&self) -> String {
         self.key("sent_steps")
+    }
+
+    /// Hash: per actor id, the steps of its episode in progress ([`crate::pace`]); the field
+    /// goes with the episode's send.
+    pub fn acting(&self) -> String {
+        self.key("acting")
     }
 
     /// Stream of finished episodes (field `e`).

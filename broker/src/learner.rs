@@ -4,7 +4,7 @@
 //! The stream cursor and the episodes seen are checkpointed ([`BrokerCursor`]), so a resumed
 //! learner continues after the last episode its checkpoint holds: nothing lost, nothing read twice.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::time::{Duration, Instant};
 
 use redis::streams::StreamReadReply;
@@ -17,6 +17,7 @@ use acting::stop::StopRequest;
 use crate::error::BrokerError;
 use crate::keys::{meta, RunKeys, CURRENT_RUN, RUNS};
 use crate::link::{redact, Link, Watch};
+use crate::pace::InFlight;
 use crate::policy::encode_policy;
 use crate::setup::ActorSetup;
 use crate::wire::{decode_episode, EpisodeInfo, RunShape, PROTOCOL_VERSION};
@@ -33,6 +34,12 @@ const RESTORE_SENT_STEPS: &str =
     "if redis.call('EXISTS', KEYS[1]) == 0 then redis.call('INCRBY', KEYS[2], ARGV[1]) end return 0";
 /// How often the stream is polled.
 const POLL: Duration = Duration::from_millis(20);
+/// How often the actors' episodes in progress are read.
+const ACTING_POLL: Duration = Duration::from_millis(5);
+/// A progress report unchanged this long is a dead actor's (a live one reports every
+/// [`crate::pace::REPORT_EVERY`] steps, and waits for the learner only while it updates): it is
+/// deleted and no longer counted.
+const ACTING_STALE: Duration = Duration::from_secs(30);
 /// Episodes read per poll (a pixel episode is a few MB).
 const READ_COUNT: usize = 16;
 /// How long the learner keeps retrying an unreachable broker before it stops with a checkpoint.
@@ -81,7 +88,11 @@ pub struct LearnerBroker {
     cursor: BrokerCursor,
     last_heartbeat: Option<Instant>,
     last_poll: Option<Instant>,
-    last_limits: Option<(u64, u64)>,
+    last_limits: Option<(u64, u64, u64)>,
+    /// Per actor, its last progress report and when the learner first read that value.
+    acting: HashMap<String, (u64, Instant)>,
+    last_acting_read: Option<Instant>,
+    in_flight: InFlight,
     notes: Vec<String>,
     dropped: u64,
     pulse: Pulse,
@@ -181,6 +192,9 @@ impl LearnerBroker {
             last_heartbeat: None,
             last_poll: None,
             last_limits: None,
+            acting: HashMap::new(),
+            last_acting_read: None,
+            in_flight: InFlight::default(),
             notes: Vec::new(),
             dropped: 0,
             pulse,
@@ -281,27 +295,85 @@ impl LearnerBroker {
         Ok(policy == 0)
     }
 
-    /// Publishes the rate limiter's state: `steps` taken in so far (local and remote) and the
-    /// bound `allowed`: an actor may start an episode while `steps` plus the remote steps still
-    /// in the stream are below it.
-    pub fn publish_limits(&mut self, steps: u64, allowed: u64) -> Result<(), BrokerError> {
-        if self.last_limits == Some((steps, allowed)) {
+    /// The remote steps acted and not yet taken in: episodes in progress and episodes in the
+    /// stream, one snapshot (re-read at most every 5 ms, and after every [`LearnerBroker::poll`]
+    /// that took entries: it must not count them twice). A progress report left unchanged for
+    /// 30 s is a dead actor's: it is deleted and not counted.
+    pub fn in_flight(&mut self) -> Result<InFlight, BrokerError> {
+        if self
+            .last_acting_read
+            .is_some_and(|t| t.elapsed() < ACTING_POLL)
+        {
+            return Ok(self.in_flight);
+        }
+        self.last_acting_read = Some(Instant::now());
+        let keys = self.keys.clone();
+        let (reports, sent): (HashMap<String, u64>, Option<u64>) =
+            self.link.call("reading the episodes in progress", |c| {
+                // One snapshot: a send takes the report and adds to the counter atomically.
+                redis::pipe()
+                    .atomic()
+                    .hgetall(keys.acting())
+                    .get(keys.sent_steps())
+                    .query(c)
+            })?;
+        let now = Instant::now();
+        self.acting.retain(|actor, _| reports.contains_key(actor));
+        let mut stale = Vec::new();
+        let mut in_flight = InFlight {
+            in_stream: sent.unwrap_or(0).saturating_sub(self.cursor.received_steps),
+            ..InFlight::default()
+        };
+        for (actor, steps) in reports {
+            let seen = self.acting.entry(actor.clone()).or_insert((steps, now));
+            if seen.0 != steps {
+                *seen = (steps, now);
+            }
+            if now.duration_since(seen.1) >= ACTING_STALE {
+                stale.push(actor);
+            } else {
+                in_flight.acting += steps;
+                in_flight.actors += 1;
+            }
+        }
+        if !stale.is_empty() {
+            let key = keys.acting();
+            self.link.call("deleting dead actors' progress", |c| {
+                redis::cmd("HDEL").arg(&key).arg(&stale).query::<()>(c)
+            })?;
+            for actor in &stale {
+                self.acting.remove(actor);
+            }
+        }
+        self.in_flight = in_flight;
+        Ok(in_flight)
+    }
+
+    /// Publishes the rate limiter's state: the steps counted so far (local, remote taken in,
+    /// and remote not yet taken in: [`LearnerBroker::in_flight`]) and two bounds on them: an
+    /// actor may start an episode below `allowed`, and go on within one below `within`.
+    pub fn publish_limits(
+        &mut self,
+        steps: u64,
+        allowed: u64,
+        within: u64,
+    ) -> Result<(), BrokerError> {
+        if self.last_limits == Some((steps, allowed, within)) {
             return Ok(());
         }
         let key = self.keys.limits();
-        let remote = self.cursor.received_steps;
         self.link.call("publishing the rate limits", |c| {
             redis::cmd("HSET")
                 .arg(&key)
                 .arg("steps")
                 .arg(steps)
-                .arg("remote")
-                .arg(remote)
                 .arg("allowed")
                 .arg(allowed)
+                .arg("within")
+                .arg(within)
                 .query::<()>(c)
         })?;
-        self.last_limits = Some((steps, allowed));
+        self.last_limits = Some((steps, allowed, within));
         Ok(())
     }
 
@@ -340,6 +412,8 @@ impl LearnerBroker {
         let mut out = Vec::new();
         for entry in reply.into_iter().flat_map(|r| r.keys).flat_map(|k| k.ids) {
             self.cursor.last_id = entry.id.clone();
+            // The steps in the stream changed: the next `in_flight` reads them again.
+            self.last_acting_read = None;
             let bytes = match entry.map.get("e") {
                 Some(Value::BulkString(b)) => b.as_slice(),
                 _ => {

@@ -4,7 +4,7 @@
 //! episodes. Rooms: [`link`] (a connection that reconnects and says what it waits for),
 //! [`keys`] (the key layout), [`wire`] (episode messages), [`policy`] (policy-version
 //! messages), [`setup`] (what actors build and act with), [`send`] (an actor's episode into
-//! the stream), [`learner`] (the learner's side: publish, heartbeat, limits, read the stream),
+//! the stream), [`pace`] (remote actors held to the ratio step by step), [`learner`] (the learner's side: publish, heartbeat, limits, read the stream),
 //! [`error`]. The actor's loop is the `actor` crate; the trainer uses [`learner`]. This crate
 //! imports nothing from either.
 
@@ -14,6 +14,7 @@ pub mod error;
 pub mod keys;
 pub mod learner;
 pub mod link;
+pub mod pace;
 pub mod policy;
 pub mod send;
 pub mod setup;

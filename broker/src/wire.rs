@@ -10,10 +10,11 @@ use crate::error::WireError;
 use acting::episode::Episode;
 
 /// Version of the episode and policy formats and of the key layout; actors and learner must
-/// speak the same one. 3: policy versions are exported ONNX (key `policy`; 2 published raw
+/// speak the same one. 4: actors report their episodes in progress (key `acting`,
+/// [`crate::pace`]) and the limits' `steps` count them. 3: policy versions are exported ONNX (key `policy`; 2 published raw
 /// weights under `weights`) and the run's description holds the actors' setup (`actor`).
 /// 2: the header's observation layout is [`ObsShape`]'s form (1 wrote `{"kind": "pixels", …}`).
-pub const PROTOCOL_VERSION: u32 = 3;
+pub const PROTOCOL_VERSION: u32 = 4;
 
 const EPISODE_MAGIC: &[u8; 8] = b"D3RQEPI\0";
 

@@ -4,8 +4,9 @@
 # seed: the learner with `--actors 0 --broker URL` and two `actor` processes (the acting core on
 # the runtime's native engine, each policy version the learner's exported ONNX), and the learner
 # with `--actors 2` (two in-process actor threads, on the runtime too since protocol 3; TRAINER
-# of an older build gives its libtorch threads). Prints both evaluation curves (frame, return) and the wall
-# times. Starts its own redis-server on a free loopback port. Not CI: minutes.
+# of an older build gives its libtorch threads). Prints both evaluation curves (frame, return),
+# the wall times and the updates each learner did (DrQ-v2's ratio: 2000 for 12k frames). Starts
+# its own redis-server on a free loopback port. Not CI: minutes.
 #
 # Environment: TRAINER (target/release/trainer), ACTOR (target/release/actor), SEED (1),
 # POLICY_EVERY (the actors' --policy-every, 1 s), WORK (a temporary directory).
@@ -26,6 +27,7 @@ common=(--task cartpole_balance --obs state --frames 12000 --seed "$seed" --no-p
         --set eval_every_frames=2000 --set eval_episodes=5 --set save_gif=false
         --set batch_size=128 --set hidden_dim=256)
 curve() { awk -F, 'NR>1 {printf "%s:%.0f ", $1, $4} END {print ""}' "$1/eval.csv"; }  # frame:episode_return
+updates() { awk -F, 'NR==1 {for (i = 1; i <= NF; i++) if ($i == "updates") c = i} END {print $c}' "$1/train.csv"; }
 
 start=$(date +%s.%N)
 "$trainer" train "${common[@]}" --actors 0 --broker "$url" --runs-dir "$work/runtime" \
@@ -45,6 +47,6 @@ local_dir=$("$trainer" train "${common[@]}" --actors 2 --runs-dir "$work/local" 
 local_wall=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN {print b - a}')
 
 echo "seed $seed; evaluation return by frame (5 episodes each)"
-printf "2 runtime actors (remote, --actors 0 --broker), %.0f s: %s\n" "$runtime_wall" "$(curve "$runtime_dir")"
-printf "2 local actor threads (--actors 2), %.0f s: %s\n" "$local_wall" "$(curve "$local_dir")"
+printf "2 runtime actors (remote, --actors 0 --broker), %.0f s, %s updates: %s\n" "$runtime_wall" "$(updates "$runtime_dir")" "$(curve "$runtime_dir")"
+printf "2 local actor threads (--actors 2), %.0f s, %s updates: %s\n" "$local_wall" "$(updates "$local_dir")" "$(curve "$local_dir")"
 rm -rf "$work"

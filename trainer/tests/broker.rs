@@ -1,6 +1,7 @@
 //! Remote actors through a real Redis (`redis-server` started by each test on a free loopback
 //! port): frames arrive byte-identical, a learner and two `actor` processes survive a
-//! killed actor, a late one and a broker restart, and actors leave cleanly when the learner is
+//! killed actor, a late one and a broker restart, an actor is held to the ratio within its
+//! episode, and actors leave cleanly when the learner is
 //! gone or the password is wrong.
 
 mod common;
@@ -12,6 +13,7 @@ use std::time::{Duration, Instant};
 use common::redis_server::RedisServer;
 use common::{column, read_csv, scratch, trainer};
 use toml::Table;
+use trainer::broker::pace::{InFlight, REPORT_EVERY};
 use trainer::broker::setup::REMOTE_SEED_STREAMS;
 use trainer::broker::{run_description, LearnerBroker, RunShape};
 use trainer::config::{Config, UserLayers};
@@ -76,7 +78,7 @@ fn pixel_frames_arrive_byte_identical() {
     drop(env);
     let mut learner = open_learner(&server.url(), shape, &config);
     // Seed phase: the actor acts uniformly at random and needs no policy.
-    learner.publish_limits(0, u64::MAX).unwrap();
+    learner.publish_limits(0, u64::MAX, u64::MAX).unwrap();
     let dir = scratch("broker-pixels");
     let mut child = actor(&server.url(), &dir.join("actor.log"), &[]);
     let start = Instant::now();
@@ -140,7 +142,7 @@ fn actors_leave_when_the_learner_is_gone_and_a_wrong_password_is_refused() {
         action_dim: 1,
     };
     let mut learner = open_learner(&server.url(), shape, &config);
-    learner.publish_limits(0, 0).unwrap(); // the actor must wait
+    learner.publish_limits(0, 0, 0).unwrap(); // the actor must wait
     let dir = scratch("broker-gone");
     let log = dir.join("actor.log");
     let mut child = common::actor()
@@ -193,6 +195,73 @@ fn actors_leave_when_the_learner_is_gone_and_a_wrong_password_is_refused() {
         !text.contains("wrong@"),
         "the password is not printed: {text}"
     );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_remote_actor_is_held_to_the_ratio_within_its_episode() {
+    let server = RedisServer::start("pace", None);
+    let config = config(&["task=cartpole_balance", "obs=state"]);
+    let shape = RunShape {
+        run: "cartpole_balance/pace_s1".into(),
+        task: config.task.clone(),
+        layout: trainer::obs_shape::ObsShape::State { dim: 5 },
+        action_dim: 1,
+    };
+    let mut learner = open_learner(&server.url(), shape, &config);
+    // The learner's part: count the actor's progress and publish it against a bound of 100
+    // steps (in the seed phase: the actor acts uniformly, without a policy).
+    let dir = scratch("broker-pace");
+    let mut child = actor(&server.url(), &dir.join("actor.log"), &[]);
+    let start = Instant::now();
+    fn count(learner: &mut LearnerBroker) -> InFlight {
+        learner.heartbeat_if_due().unwrap();
+        let in_flight = learner.in_flight().unwrap();
+        learner.publish_limits(in_flight.steps(), 100, 100).unwrap();
+        in_flight
+    }
+    while count(&mut learner).acting < 100 {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the actor never reported its progress to the bound"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    // It stops at a report past the bound, mid-episode (unpaced, it acts its 500 steps in
+    // tens of ms), and waits there.
+    std::thread::sleep(Duration::from_millis(100));
+    let held = count(&mut learner);
+    std::thread::sleep(Duration::from_millis(500));
+    assert_eq!(count(&mut learner), held, "the actor went on");
+    assert!(
+        (100..500).contains(&held.acting) && held.acting % REPORT_EVERY == 0,
+        "{held:?}"
+    );
+    assert_eq!((held.actors, held.in_stream), (1, 0));
+    assert!(learner.poll().unwrap().is_empty(), "an episode while held");
+    // Free to go on within its episode, not to start another: it ends this one and waits.
+    learner
+        .publish_limits(held.acting, held.acting, 501)
+        .unwrap();
+    let received = loop {
+        learner.heartbeat_if_due().unwrap();
+        let mut got = learner.poll().unwrap();
+        if !got.is_empty() {
+            break got.remove(0);
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "no episode arrived"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert_eq!(received.episode.len(), 500);
+    // The send took its progress report with it, in the same transaction, and the episode
+    // taken in is no longer in the stream.
+    std::thread::sleep(Duration::from_millis(500));
+    assert_eq!(learner.in_flight().unwrap(), InFlight::default());
+    learner.finish().unwrap();
+    assert!(wait_exit(&mut child, Duration::from_secs(60)).success());
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -405,21 +474,24 @@ fn a_learner_and_remote_actors_survive_a_killed_actor_and_a_broker_restart() {
     assert_eq!(ckpt.counters.global_step, 8000);
     assert_eq!(ckpt.counters.global_episode as usize, rows.len());
     assert!(ckpt.broker.is_some_and(|c| c.run == run));
-    // The update-to-data ratio, one update per 2 steps from when the replay first held the
-    // seed steps (step 1000): never ahead of it at any episode...
+    // The update-to-data ratio, one update per 2 steps counted from when the replay first
+    // held the seed steps (step 1000): the steps counted are those taken in and those of the
+    // remote episodes in progress (at most one per actor that reported one: a, b, c), so at
+    // any episode the learner is never ahead of the steps taken in plus three episodes...
     let updates = column(&h, &rows, "updates");
     for (u, s) in updates.iter().zip(&steps) {
         assert!(
-            *u <= ((s - 1000.0).max(0.0) / 2.0).floor() + 1.0,
+            *u <= ((s + 1500.0 - 1000.0).max(0.0) / 2.0).floor() + 1.0,
             "{u} updates at step {s}"
         );
     }
-    // ...and never far behind: an actor starts an episode only while the steps in hand are
-    // below the learner's bound plus one episode, so with two actors the learner lags by at
-    // most 1500 steps, and the ratio may start as late as step 1500.
+    // ...and never far behind: it updates while the episodes are acted, the actors held to
+    // the ratio within their episodes. The ratio starts once the replay holds the seed steps:
+    // actors start episodes only below them, and an episode started just below runs to its
+    // end, so as late as step 2000 (one episode per actor).
     let updates = ckpt.counters.updates;
     assert!(
-        (2500..=3501).contains(&updates),
+        (2900..=3501).contains(&updates),
         "{updates} updates for 8000 steps"
     );
     let evals = read_csv(&dir.join("eval.csv")).1;

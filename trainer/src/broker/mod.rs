@@ -2,7 +2,7 @@
 //! machine feed one learner. The wire and the learner's side of it are the `broker` crate,
 //! re-exported here for the trainer's paths.
 
-pub use ::broker::{error, keys, learner, link, policy, send, setup, wire};
+pub use ::broker::{error, keys, learner, link, pace, policy, send, setup, wire};
 
 pub use ::broker::{
     decode_episode, encode_episode, ActorSetup, BrokerCursor, BrokerError, EpisodeInfo,

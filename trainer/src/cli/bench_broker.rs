@@ -154,7 +154,7 @@ fn measure(args: &BenchBrokerArgs, obs: &str) -> Result<Measured> {
             seq += 1;
             // Encoded per send with a fresh counter, as an actor does.
             let m = encode_episode(&shape, e, info(seq));
-            send_episode(&mut actor, &keys, &m, steps as u64)?;
+            send_episode(&mut actor, &keys, 1, &m, steps as u64)?;
             let t = Instant::now();
             for got in learner.poll()? {
                 replay.add_episode(&got.episode)?;

@@ -9,10 +9,11 @@
 //! bottleneck, and the ratio holds whatever N is.
 //!
 //! With `--broker URL`, actors on other machines (the `actor` binary, acting on the runtime with
-//! each policy version the learner exports) feed the same loop through Redis ([`crate::broker`]): their whole episodes count as steps when they arrive, and they
-//! start an episode only while the steps received are below the learner's bound plus one
-//! episode, so a remote actor is at most two episodes ahead of the ratio (the one it may start
-//! and the one in flight); updates wait for data as with local actors.
+//! each policy version the learner exports) feed the same loop through Redis
+//! ([`crate::broker`]): they send whole episodes and report the steps of the one in progress
+//! every few steps ([`crate::broker::pace`]); the learner counts those steps as local actors' are, so
+//! it updates while remote episodes are acted and holds every actor within a report or two of
+//! the ratio; updates wait for data as with local actors.
 //!
 //! A stop request ([`crate::train::stop`]) ends the learner's loop at its next turn; the local
 //! actors end at their next step and hand back their episodes in progress, which go into the
@@ -27,6 +28,7 @@ use std::time::{Duration, Instant};
 use acting::{Actor, Exploration};
 
 use crate::broker::link::Watch;
+use crate::broker::pace::{self, InFlight};
 use crate::broker::{run_description, BrokerError, LearnerBroker, RunShape};
 use crate::config::Config;
 use crate::env::make_actor_env;
@@ -221,8 +223,8 @@ struct Remote {
     broker: LearnerBroker,
     /// Version of the policy last published ([`policy_version`]).
     version: u64,
-    /// Steps of one DMC episode (1000 frames): remote actors' lead over the ratio.
-    episode_steps: u64,
+    /// The remote actors' episodes in progress, as last read.
+    in_flight: InFlight,
     episodes: u64,
     ingest_seconds: f64,
 }
@@ -275,7 +277,7 @@ fn open_remote(
     let mut remote = Remote {
         broker,
         version: policy_version(s),
-        episode_steps: 1000 / s.config().action_repeat as u64,
+        in_flight: InFlight::default(),
         episodes: 0,
         ingest_seconds: 0.0,
     };
@@ -285,8 +287,9 @@ fn open_remote(
     Ok(remote)
 }
 
-/// Takes the episodes remote actors sent into the replay and logs them; renews the heartbeat
-/// (republishing the policy to a broker that lost it) and publishes the rate limits.
+/// Takes the episodes remote actors sent into the replay and logs them, and reads the remote
+/// steps not yet taken in (episodes in the stream and in progress); renews the heartbeat
+/// (republishing the policy to a broker that lost it).
 fn ingest(
     s: &mut Session,
     remote: &mut Remote,
@@ -327,12 +330,7 @@ fn ingest(
     if moved {
         s.set_broker_cursor(cursor.clone());
     }
-    let steps = shared.steps.load(Ordering::Relaxed);
-    let allowed = shared
-        .allowed
-        .load(Ordering::Relaxed)
-        .saturating_add(remote.episode_steps);
-    remote.broker.publish_limits(steps, allowed)?;
+    remote.in_flight = remote.broker.in_flight()?;
     for note in remote.broker.take_notes() {
         s.progress().note(&note);
     }
@@ -464,10 +462,25 @@ pub fn run(
             if steps >= train_steps {
                 break;
             }
-            let turn = gate.turn(steps, || {
+            let in_flight = remote.as_ref().map_or(InFlight::default(), |r| r.in_flight);
+            // The steps the ratio counts: those taken in, and the remote ones not yet (episodes
+            // in the stream and in progress; a dead actor's until its report goes stale).
+            let counted = shared.steps.load(Ordering::Relaxed) + in_flight.steps();
+            let turn = gate.turn(counted.min(train_steps), in_flight.steps(), || {
                 s.replay().read().map(|r| r.steps_added()).unwrap_or(0)
             });
             shared.allowed.store(turn.allowed, Ordering::Relaxed);
+            if let Some(r) = remote.as_mut() {
+                let allowed = turn.allowed.saturating_add(pace::lead(in_flight.actors));
+                // In the seed phase, and once the run's steps are all counted, remote actors
+                // finish the episodes they are in without waiting (the learner waits for them).
+                let within = if !gate.started() || counted >= train_steps {
+                    u64::MAX
+                } else {
+                    allowed
+                };
+                r.broker.publish_limits(counted, allowed, within)?;
+            }
             if turn.update {
                 s.update(&prefetcher)?;
                 shared.allowed.store(gate.updated(), Ordering::Relaxed);

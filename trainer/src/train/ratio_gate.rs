@@ -40,9 +40,11 @@ impl RatioGate {
         }
     }
 
-    /// The turn at `steps` taken by the actors, with `replay_steps()` in the replay (read
-    /// only until updates have started).
-    pub fn turn(&mut self, steps: u64, replay_steps: impl FnOnce() -> u64) -> Turn {
+    /// The turn at `steps` taken by the actors, `pending` of them in episodes still being acted
+    /// that the learner counts (remote ones: [`crate::broker::pace`]; they reach the replay
+    /// when their episodes end), with `replay_steps()` in the replay (read only until updates
+    /// have started).
+    pub fn turn(&mut self, steps: u64, pending: u64, replay_steps: impl FnOnce() -> u64) -> Turn {
         let start = match self.ready_since {
             Some(start) => start,
             None => {
@@ -52,7 +54,9 @@ impl RatioGate {
                     steps
                 } else {
                     // Only the steps the first update needs; more would run ahead of the ratio.
-                    let more = self.needed.saturating_sub(in_replay);
+                    // (Local actors' steps in progress are not counted as pending: the bound
+                    // must let them finish their episodes, which start none beyond it.)
+                    let more = self.needed.saturating_sub(in_replay + pending);
                     return Turn {
                         allowed: self.seed_steps.max(steps + more) + self.slack,
                         update: false,
@@ -66,6 +70,11 @@ impl RatioGate {
             allowed: self.allowed_after(start),
             update: self.updates < owed,
         }
+    }
+
+    /// Whether updates have started (the seed phase is over).
+    pub fn started(&self) -> bool {
+        self.ready_since.is_some()
     }
 
     /// Counts an update; returns the actors' new bound.
@@ -87,14 +96,17 @@ mod tests {
     fn the_seed_phase_allows_only_what_the_first_update_needs() {
         let mut gate = RatioGate::new(2, 4, 100, 100);
         assert_eq!(
-            gate.turn(0, || 0),
+            gate.turn(0, 0, || 0),
             Turn {
                 allowed: 104,
                 update: false
             }
         );
         // A resumed run whose replay lacks 30 steps: 30 more, plus the slack.
-        assert_eq!(gate.turn(150, || 70).allowed, 184);
+        assert_eq!(gate.turn(150, 0, || 70).allowed, 184);
+        // Remote episodes in progress will bring 20 of them: 10 more.
+        assert_eq!(gate.turn(150, 20, || 70).allowed, 164);
+        assert!(!gate.started());
     }
 
     #[test]
@@ -102,21 +114,21 @@ mod tests {
         let (every, slack) = (2, 4);
         let mut gate = RatioGate::new(every, slack, 100, 100);
         // Ready at step 120 (the actors ran the slack beyond the seed steps).
-        let t = gate.turn(120, || 120);
-        assert!(t.update);
+        let t = gate.turn(120, 0, || 120);
+        assert!(t.update && gate.started());
         assert_eq!(t.allowed, 120 + every + slack);
         assert_eq!(gate.updated(), 120 + 2 * every + slack);
         // Not owed again until `every` more steps.
-        assert!(!gate.turn(121, || unreachable!()).update);
-        assert!(gate.turn(122, || unreachable!()).update);
+        assert!(!gate.turn(121, 0, || unreachable!()).update);
+        assert!(gate.turn(122, 0, || unreachable!()).update);
         gate.updated();
         // Far ahead (a remote episode arrived whole): one update per turn, each lifting the
         // bound by `every`, never more.
-        let t = gate.turn(400, || unreachable!());
+        let t = gate.turn(400, 0, || unreachable!());
         assert!(t.update);
         assert_eq!(gate.updated(), 120 + 4 * every + slack);
         let mut updates = 3;
-        while gate.turn(400, || unreachable!()).update {
+        while gate.turn(400, 0, || unreachable!()).update {
             gate.updated();
             updates += 1;
         }
