@@ -172,8 +172,15 @@ impl Joined {
             } else {
                 "allowed"
             };
-            type Reply = (Option<String>, Option<u64>, Option<u64>, bool);
-            let (state, steps, allowed, alive): Reply =
+            type Reply = (
+                Option<String>,
+                Option<u64>,
+                Option<u64>,
+                Option<u64>,
+                Option<u64>,
+                bool,
+            );
+            let (state, steps, remote, allowed, sent, alive): Reply =
                 self.link.call("reading the rate limits", |c| {
                     let mut p = redis::pipe();
                     if let Some((actor, steps)) = report {
@@ -181,7 +188,9 @@ impl Joined {
                     }
                     p.hget(keys.meta(), meta::STATE)
                         .hget(keys.limits(), "steps")
+                        .hget(keys.limits(), "remote")
                         .hget(keys.limits(), bound)
+                        .get(keys.sent_steps())
                         .exists(keys.alive())
                         .query(c)
                 })?;
@@ -193,8 +202,11 @@ impl Joined {
                 gone_since = None;
                 reported = None;
                 if let (Some(steps), Some(allowed)) = (steps, allowed) {
-                    if steps < allowed {
-                        return Ok(Gate::Go(steps));
+                    // The episodes sent but not yet taken in count too, this actor's last one
+                    // among them: a learner busy with an update publishes late.
+                    let in_stream = sent.unwrap_or(0).saturating_sub(remote.unwrap_or(0));
+                    if steps + in_stream < allowed {
+                        return Ok(Gate::Go(steps + in_stream));
                     }
                 }
             } else {

@@ -40,15 +40,16 @@ impl RunKeys {
         self.key("policy")
     }
 
-    /// Hash: `steps` (all actors' steps the learner counts: taken in, in the stream, and in
-    /// episodes in progress) and the rate limiter's bounds on them, `allowed` (to start an
-    /// episode) and `within` (to go on within one).
+    /// Hash: `steps` (the actors' steps the learner counts, but those in the stream: taken
+    /// in, and in episodes in progress), `remote` (the remote actors' steps taken in), and the
+    /// rate limiter's bounds on them plus the stream's, `allowed` (to start an episode) and
+    /// `within` (to go on within one).
     pub fn limits(&self) -> String {
         self.key("limits")
     }
 
     /// Counter: steps remote actors sent (raised with each episode, in the same transaction),
-    /// so that the learner counts the episodes still in the stream.
+    /// so that the learner and the actors count the episodes still in the stream.
     pub fn sent_steps(&self) -> String {
         self.key("sent_steps")
     }

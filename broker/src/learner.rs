@@ -349,9 +349,11 @@ impl LearnerBroker {
         Ok(in_flight)
     }
 
-    /// Publishes the rate limiter's state: the steps counted so far (local, remote taken in,
-    /// and remote not yet taken in: [`LearnerBroker::in_flight`]) and two bounds on them: an
-    /// actor may start an episode below `allowed`, and go on within one below `within`.
+    /// Publishes the rate limiter's state: the steps counted so far but those in the stream
+    /// (local, remote taken in, remote in progress) with the remote steps taken in, and two
+    /// bounds: an actor may start an episode while those steps plus the ones still in the
+    /// stream (which it counts itself, fresh: a busy learner publishes late) are below
+    /// `allowed`, and go on within one below `within`.
     pub fn publish_limits(
         &mut self,
         steps: u64,
@@ -362,11 +364,14 @@ impl LearnerBroker {
             return Ok(());
         }
         let key = self.keys.limits();
+        let remote = self.cursor.received_steps;
         self.link.call("publishing the rate limits", |c| {
             redis::cmd("HSET")
                 .arg(&key)
                 .arg("steps")
                 .arg(steps)
+                .arg("remote")
+                .arg(remote)
                 .arg("allowed")
                 .arg(allowed)
                 .arg("within")

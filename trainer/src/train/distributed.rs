@@ -479,7 +479,9 @@ pub fn run(
                 } else {
                     allowed
                 };
-                r.broker.publish_limits(counted, allowed, within)?;
+                // The actors add the stream's steps themselves, fresher than this read.
+                let published = counted - in_flight.in_stream;
+                r.broker.publish_limits(published, allowed, within)?;
             }
             if turn.update {
                 s.update(&prefetcher)?;
