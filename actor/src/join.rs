@@ -34,8 +34,8 @@ pub(crate) struct Joined {
 }
 
 pub(crate) enum Gate {
-    /// Go on acting; this many steps are counted so far (taken in by the learner, and those
-    /// in the stream and in episodes in progress as it last read them).
+    /// Go on acting; this many steps are counted so far (taken in by the learner and in
+    /// episodes in progress as it last read them, and those in the stream now).
     Go(u64),
     Finished,
 }
