@@ -234,7 +234,7 @@ fn a_remote_actor_is_held_to_the_ratio_within_its_episode() {
     std::thread::sleep(Duration::from_millis(500));
     assert_eq!(count(&mut learner), held, "the actor went on");
     assert!(
-        (100..500).contains(&held.acting) && held.acting % REPORT_EVERY == 0,
+        (100..500).contains(&held.acting) && held.acting.is_multiple_of(REPORT_EVERY),
         "{held:?}"
     );
     assert_eq!((held.actors, held.in_stream), (1, 0));
