@@ -37,6 +37,7 @@ use crate::replay::{Episode, Replay};
 use crate::rng::Rng;
 use crate::train::background_eval::BackgroundEval;
 use crate::train::error::TrainError;
+use crate::train::loop_end::LoopEnd;
 use crate::train::ratio_gate::RatioGate;
 use crate::train::session::{Session, EVAL_STREAM};
 use crate::train::stop::StopRequest;
@@ -338,8 +339,8 @@ fn ingest(
 }
 
 /// Runs N local actors (and, with a broker, the remote ones) and the learner until
-/// `train_frames`, or until `stop` is requested (then: a checkpoint and
-/// [`TrainError::Stopped`]).
+/// `train_frames`, or until `stop` is requested (then: a checkpoint, the episodes in progress
+/// cut short into the replay, and [`TrainError::Stopped`]: [`LoopEnd`]).
 pub fn run(
     s: &mut Session,
     broker_url: Option<&str>,
@@ -507,104 +508,47 @@ pub fn run(
         Err(TrainError::Broker(BrokerError::Interrupted { .. })) => Ok(true),
         other => other,
     };
-    let result = match result {
+    let (end, final_eval) = match result {
         // The broker stayed unreachable, an evaluation or an actor's env failed: the learner
         // and the replay of whole episodes are intact, so keep them and say how to resume.
         Err(e @ (TrainError::Broker(_) | TrainError::Evaluation(_) | TrainError::Actor { .. })) => {
             s.set_steps(shared.steps.load(Ordering::Relaxed));
-            return Err(checkpoint_and_stop(s, e));
+            (LoopEnd::Kept(e), Ok(()))
         }
-        other => other,
+        Err(e) => return Err(e),
+        Ok(true) => {
+            wind_down(s, &rx, &shared, background)?;
+            let broker = remote.is_some();
+            let cut = in_progress;
+            (LoopEnd::Stopped { cut, broker }, Ok(()))
+        }
+        Ok(false) => {
+            handle(s, &rx, &shared)?;
+            s.set_steps(shared.steps.load(Ordering::Relaxed));
+            let final_eval = s.final_background_eval(&mut background, eval_seed);
+            background.finish();
+            // The weights are checkpointed whether or not their evaluation could run.
+            (LoopEnd::Finished, final_eval)
+        }
     };
-    if result? {
-        return stop_here(s, &rx, &shared, &in_progress, background, remote.as_mut());
+    let result = end.checkpoint(s);
+    if let Some(r) = remote.as_mut() {
+        after_checkpoint(s, r, &result, loop_started.elapsed().as_secs_f64())?;
     }
-    handle(s, &rx, &shared)?;
-    s.set_steps(shared.steps.load(Ordering::Relaxed));
-    let final_eval = s.final_background_eval(&mut background, eval_seed);
-    background.finish();
-    // The weights are checkpointed whether or not their evaluation could run.
-    s.checkpoint()?;
-    final_eval?;
-    if let Some(mut r) = remote {
-        r.broker.finish()?;
-        let wall = loop_started.elapsed().as_secs_f64();
-        s.progress().note(&format!(
-            "broker: {} episodes from remote actors, {} messages dropped; the learner spent \
-             {:.1} s on them ({:.1} % of its wall time, {:.1} ms per episode: reads, checks, \
-             replay inserts, logs)",
-            r.episodes,
-            r.broker.dropped(),
-            r.ingest_seconds,
-            100.0 * r.ingest_seconds / wall.max(1e-9),
-            1e3 * r.ingest_seconds / r.episodes.max(1) as f64
-        ));
-    }
-    s.join_gif_writer();
-    s.progress().finish();
-    Ok(())
+    result?;
+    final_eval
 }
 
-/// The error a run ends with after `failure` left the learner and the replay intact: the
-/// checkpoint is written first, and the error names where to resume (or, if the checkpoint
-/// failed too, says both).
-fn checkpoint_and_stop(s: &mut Session, failure: TrainError) -> TrainError {
-    let saved = s.checkpoint();
-    let (frame, dir) = (s.frame(), s.dir().to_path_buf());
-    match (failure, saved) {
-        (TrainError::Broker(e), Ok(())) => TrainError::BrokerStopped {
-            message: e.to_string(),
-            frame,
-            dir,
-        },
-        (TrainError::Broker(e), Err(c)) => {
-            s.progress().note(&format!("{e}"));
-            c
-        }
-        (TrainError::Evaluation(message), Ok(())) => TrainError::EvaluationStopped {
-            message,
-            frame,
-            dir,
-        },
-        (TrainError::Evaluation(message), Err(e)) => TrainError::Evaluation(format!(
-            "{message}; the checkpoint after it failed too: {e}"
-        )),
-        (TrainError::Actor { actor, message }, Ok(())) => TrainError::ActorStopped {
-            actor,
-            message,
-            frame,
-            dir,
-        },
-        (TrainError::Actor { actor, message }, Err(e)) => TrainError::Actor {
-            actor,
-            message: format!("{message}; the checkpoint after it failed too: {e}"),
-        },
-        // Other failures are not kept from: the caller passes only the three above.
-        (other, _) => other,
-    }
-}
-
-/// Ends a run asked to stop, its actors joined: logs the episodes they finished, puts those in
-/// progress into the replay cut short (each step counted is then in the replay), waits for an
-/// evaluation in flight and logs it, and checkpoints.
-fn stop_here(
+/// Winds a run asked to stop down, its actors joined: logs the episodes they finished, waits
+/// for an evaluation in flight and logs it (the checkpoint is [`LoopEnd`]'s, with the episodes
+/// in progress).
+fn wind_down(
     s: &mut Session,
     rx: &Receiver<ActorMessage>,
     shared: &Shared,
-    in_progress: &[Episode],
     mut background: BackgroundEval,
-    remote: Option<&mut Remote>,
 ) -> Result<(), TrainError> {
     handle(s, rx, shared)?;
-    {
-        let mut replay = s
-            .replay()
-            .write()
-            .map_err(|_| crate::replay::PrefetchError::Poisoned)?;
-        for episode in in_progress.iter().filter(|e| !e.is_empty()) {
-            replay.add_episode(episode)?;
-        }
-    }
     let train_steps = s.config().train_steps();
     s.set_steps(shared.steps.load(Ordering::Relaxed).min(train_steps));
     if background.in_flight() {
@@ -618,21 +562,42 @@ fn stop_here(
         Err(e) => s.progress().note(&format!("warning: {e}")),
     }
     background.finish();
-    s.checkpoint()?;
-    let broker = remote.is_some();
-    if let (Some(r), Some(cursor)) = (remote, s.broker_cursor()) {
-        // The broker may be what the stop ended a wait for: the checkpoint is what matters,
-        // and a resumed learner trims the stream itself.
-        if let Err(e) = r.broker.trim_to(cursor) {
-            s.progress()
-                .note(&format!("note: the broker's stream was not trimmed: {e}"));
+    Ok(())
+}
+
+/// The broker after the run's last checkpoint (its `result`): a finished run is marked so (its
+/// actors exit) and the learner's share of it reported; a stopped run's stream is trimmed to
+/// the checkpoint (the broker may be what the stop ended a wait for: the checkpoint is what
+/// matters, and a resumed learner trims the stream itself).
+fn after_checkpoint(
+    s: &Session,
+    r: &mut Remote,
+    result: &Result<(), TrainError>,
+    wall: f64,
+) -> Result<(), TrainError> {
+    match result {
+        Ok(()) => {
+            r.broker.finish()?;
+            s.progress().note(&format!(
+                "broker: {} episodes from remote actors, {} messages dropped; the learner spent \
+                 {:.1} s on them ({:.1} % of its wall time, {:.1} ms per episode: reads, checks, \
+                 replay inserts, logs)",
+                r.episodes,
+                r.broker.dropped(),
+                r.ingest_seconds,
+                100.0 * r.ingest_seconds / wall.max(1e-9),
+                1e3 * r.ingest_seconds / r.episodes.max(1) as f64
+            ));
         }
+        Err(TrainError::Stopped { .. }) => {
+            if let Some(cursor) = s.broker_cursor() {
+                if let Err(e) = r.broker.trim_to(cursor) {
+                    s.progress()
+                        .note(&format!("note: the broker's stream was not trimmed: {e}"));
+                }
+            }
+        }
+        Err(_) => {}
     }
-    s.join_gif_writer();
-    s.progress().finish();
-    Err(TrainError::Stopped {
-        frame: s.frame(),
-        dir: s.dir().to_path_buf(),
-        broker,
-    })
+    Ok(())
 }

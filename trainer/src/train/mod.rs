@@ -8,6 +8,7 @@ mod clock;
 mod distributed;
 pub mod error;
 pub mod eval;
+mod loop_end;
 mod progress;
 mod ratio_gate;
 mod replay_budget;
@@ -62,12 +63,16 @@ pub fn train(options: &TrainOptions) -> Result<PathBuf, TrainError> {
         probe.as_ref(),
         options.progress,
     )?;
-    if config.actors == 1 && options.broker.is_none() {
-        sync_loop::run(&mut session, probe, &options.stop)?;
+    let result = if config.actors == 1 && options.broker.is_none() {
+        sync_loop::run(&mut session, probe, &options.stop)
     } else {
         drop(probe);
-        distributed::run(&mut session, options.broker.as_deref(), &options.stop)?;
-    }
+        distributed::run(&mut session, options.broker.as_deref(), &options.stop)
+    };
+    // However the loop ended: the GIF being written is finished, and the bar.
+    session.join_gif_writer();
+    session.progress().finish();
+    result?;
     Ok(session.dir().to_path_buf())
 }
 

@@ -7,14 +7,15 @@ use std::time::Instant;
 
 use crate::env::{make_env, AgentEnv};
 use crate::replay::Episode;
-use crate::rng::Rng;
 use crate::train::acting::explore;
 use crate::train::error::TrainError;
+use crate::train::loop_end::LoopEnd;
 use crate::train::session::{Session, EVAL_STREAM};
 use crate::train::stop::StopRequest;
 
 /// Runs the loop until `train_frames`, then evaluates and checkpoints a last time; or, once
-/// `stop` is requested, checkpoints at the next step and returns [`TrainError::Stopped`].
+/// `stop` is requested, checkpoints at the next step (the episode in progress cut short into
+/// the replay) and returns [`TrainError::Stopped`] ([`LoopEnd`]).
 pub fn run(
     s: &mut Session,
     mut env: Box<dyn AgentEnv>,
@@ -35,7 +36,9 @@ pub fn run(
 
     while s.counters().global_step < train_steps {
         if stop.is_requested() {
-            return stop_here(s, &episode, rng);
+            s.set_actor_rng(0, rng);
+            let cut = vec![episode];
+            return LoopEnd::Stopped { cut, broker: false }.checkpoint(s);
         }
         if s.eval_due() {
             s.evaluate(eval_env.as_mut(), eval_seed.take())?;
@@ -101,30 +104,8 @@ pub fn run(
         }
     }
     s.set_actor_rng(0, rng);
-    s.final_eval(eval_env.as_mut(), eval_seed)?;
-    s.checkpoint()?;
-    s.join_gif_writer();
-    s.progress().finish();
-    Ok(())
-}
-
-/// Ends the run where it is: the episode in progress goes into the replay cut short (so the
-/// replay holds every step the counters count), the exploration RNG and the rest into a
-/// checkpoint. The cut episode is not logged: its return is not an episode's.
-fn stop_here(s: &mut Session, episode: &Episode, rng: Rng) -> Result<(), TrainError> {
-    if !episode.is_empty() {
-        s.replay()
-            .write()
-            .map_err(|_| crate::replay::PrefetchError::Poisoned)?
-            .add_episode(episode)?;
-    }
-    s.set_actor_rng(0, rng);
-    s.checkpoint()?;
-    s.join_gif_writer();
-    s.progress().finish();
-    Err(TrainError::Stopped {
-        frame: s.frame(),
-        dir: s.dir().to_path_buf(),
-        broker: false,
-    })
+    // The weights are checkpointed whether or not their evaluation could run.
+    let final_eval = s.final_eval(eval_env.as_mut(), eval_seed);
+    LoopEnd::Finished.checkpoint(s)?;
+    final_eval
 }
