@@ -5,10 +5,12 @@
 mod batch;
 mod policy;
 mod spec;
+mod work;
 
 pub use batch::Batch;
 pub use policy::{HostObs, HostWeights, Policy};
 pub use spec::AgentSpec;
+pub use work::{update_work, UpdateWork};
 
 use tch::nn::VarStore;
 use tch::{Device, Kind, TchError, Tensor};

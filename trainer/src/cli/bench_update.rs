@@ -118,6 +118,21 @@ pub(crate) fn parse_variant(v: &str) -> Result<Variant> {
     })
 }
 
+/// Whether two agents compute alike: encoder precision and layout, conv kernels, MLP precision.
+fn resolves_alike(a: &AgentSpec, b: &AgentSpec) -> bool {
+    (
+        a.precision,
+        a.channels_last,
+        a.native_convs,
+        a.mlp_precision,
+    ) == (
+        b.precision,
+        b.channels_last,
+        b.native_convs,
+        b.mlp_precision,
+    )
+}
+
 /// A batch of random pixels or states (an update's cost does not depend on the values).
 fn random_batch(obs: ObsShape, b: i64, a: i64, device: Device) -> Batch {
     let opts = (Kind::Float, device);
@@ -158,6 +173,8 @@ pub(crate) fn sync(device: Device) {
 /// One variant of the Rust agent with its two batches and collected timings.
 struct RustCase {
     name: String,
+    /// The variant the training defaults resolve to on this machine (marked in the table).
+    defaults: bool,
     agent: Agent,
     batches: Vec<Batch>,
     ms: Vec<f64>,
@@ -172,6 +189,7 @@ impl RustCase {
         let batches = (0..2).map(|_| bench_batch(&spec, batch, device)).collect();
         Self {
             name: name.to_string(),
+            defaults: false,
             agent,
             batches,
             ms: Vec::new(),
@@ -371,6 +389,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         },
         ObsMode::State => ObsShape::State { dim: 5 },
     };
+    let defaults = AgentSpec::from_config(&config, obs, action_dim);
     let mut cases = Vec::new();
     for v in args
         .variants
@@ -386,12 +405,10 @@ pub fn run(args: BenchArgs) -> Result<()> {
         }
         let mut c = config.clone();
         variant.apply(&mut c);
-        cases.push(RustCase::new(
-            v,
-            AgentSpec::from_config(&c, obs, action_dim),
-            device,
-            args.batch,
-        ));
+        let spec = AgentSpec::from_config(&c, obs, action_dim);
+        let mut case = RustCase::new(v, spec, device, args.batch);
+        case.defaults = resolves_alike(&spec, &defaults);
+        cases.push(case);
     }
     let mut torch = match &args.pytorch {
         Some(python) => Some(PyTorch::start(python, &args, device)?),
@@ -469,7 +486,11 @@ pub fn run(args: BenchArgs) -> Result<()> {
         let (acell, aratio) = cells(&torch_aug_ms[i]);
         println!(
             "| {} | {m:.0} [{lo:.0}, {hi:.0}] | {:.2}× | {tcell} | {ratio} | {acell} | {aratio} | {:.4}, {:.4} |",
-            case.name,
+            if case.defaults {
+                format!("{} (the defaults here)", case.name)
+            } else {
+                case.name.clone()
+            },
             base / m,
             case.loss,
             torch_loss[i]

@@ -2,7 +2,9 @@
 //! the update's phases as the learner runs them ([`Agent::update_marked`]), each encoder conv and
 //! the critic trunk timed alone at the update's shapes (forward, and backward to input and
 //! weights), and this CPU's peaks measured with libtorch the same run (f32 and bf16 matmul), so
-//! each layer's GFLOP/s can be set against what the machine does at best.
+//! each layer's GFLOP/s can be set against what the machine does at best; and one line that
+//! sets the whole update's work ([`trainer::agent::update_work`]) against its time and those
+//! peaks.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -12,10 +14,11 @@ use anyhow::{Context, Result};
 use clap::Args;
 use tch::{Device, Kind, Tensor};
 
-use trainer::agent::{Agent, AgentSpec, UPDATE_PHASES};
+use trainer::agent::{update_work, Agent, AgentSpec, UpdateWork, UPDATE_PHASES};
 use trainer::config::{cpu_has_native_bf16, Config, UserLayers};
 use trainer::device;
 use trainer::nets::layers::to_channels_last;
+use trainer::nets::{conv_layers, ConvLayer};
 
 use super::bench_update::{bench_batch, load_average, parse_variant, stats, sync};
 
@@ -138,16 +141,22 @@ fn layers(spec: AgentSpec, args: &ProfileArgs, device: Device) -> Vec<Row> {
         }
     };
     let mut rows = Vec::new();
-    let (mut c_in, mut side) = (channels, height.min(width) as i64);
-    for (i, stride) in [2i64, 1, 1, 1].into_iter().enumerate() {
-        let out = (side - 3) / stride + 1;
-        let c_out = 32;
-        // Multiply-adds ×2 of one forward over the batch.
-        let gflop = 2.0 * (b * out * out * c_out * c_in * 9) as f64 / 1e9;
-        let x = layout(Tensor::randn([b, c_in, side, side], (kind, device)));
+    let convs = conv_layers(channels, height as i64, width as i64);
+    for (i, conv) in convs.iter().enumerate() {
+        let ConvLayer {
+            c_in,
+            height,
+            width,
+            stride,
+            c_out,
+            out_height,
+            out_width,
+        } = *conv;
+        let gflop = conv.forward_flops(b) / 1e9;
+        let x = layout(Tensor::randn([b, c_in, height, width], (kind, device)));
         let w = layout(Tensor::randn([c_out, c_in, 3, 3], (kind, device))).set_requires_grad(true);
         let bias = Tensor::zeros([c_out], (kind, device)).set_requires_grad(true);
-        let shape = format!("[{b}, {c_in}, {side}, {side}] → {c_out}×{out}×{out}");
+        let shape = format!("[{b}, {c_in}, {height}, {width}] → {c_out}×{out_height}×{out_width}");
         let fwd = time_ms(args.updates, device, || {
             let _ = tch::no_grad(|| x.conv2d(&w, Some(&bias), [stride], [0], [1], 1));
         });
@@ -159,7 +168,7 @@ fn layers(spec: AgentSpec, args: &ProfileArgs, device: Device) -> Vec<Row> {
         });
         // The first conv's input is the observation: no gradient flows to it.
         let x = if i == 0 { x } else { x.set_requires_grad(true) };
-        let g = layout(Tensor::randn([b, c_out, out, out], (kind, device)));
+        let g = layout(Tensor::randn([b, c_out, out_height, out_width], (kind, device)));
         let inputs: Vec<&Tensor> = if i == 0 {
             vec![&w, &bias]
         } else {
@@ -177,10 +186,9 @@ fn layers(spec: AgentSpec, args: &ProfileArgs, device: Device) -> Vec<Row> {
             ms: bwd,
             gflop: Some(if i == 0 { gflop } else { 2.0 * gflop }),
         });
-        (c_in, side) = (c_out, out);
     }
     // The critic trunk Linear(repr → feature), the one large matmul.
-    let repr = 32 * side * side;
+    let repr = convs.last().map_or(0, |c| c.out_len());
     let feature = spec.feature_dim;
     let mlp = spec.mlp_precision.kind();
     let gflop = 2.0 * (b * repr * feature) as f64 / 1e9;
@@ -236,6 +244,28 @@ fn peaks(args: &ProfileArgs, device: Device) -> Vec<Row> {
         }
     })
     .collect()
+}
+
+/// The update's work against its time and this run's peaks, one line.
+fn work_line(work: &UpdateWork, ms: f64, peak_f32: f64, peak_bf16: f64, device: Device) -> String {
+    let rate = work.total() / (ms / 1e3);
+    let bf16 = if device == Device::Cpu && !cpu_has_native_bf16() {
+        "bf16 is emulated on this CPU (no AVX512-BF16 or AMX): no yardstick".to_string()
+    } else {
+        format!(
+            "{:.0} % of its bf16 peak ({peak_bf16:.0})",
+            100.0 * rate / peak_bf16
+        )
+    };
+    format!(
+        "whole update: {:.1} GFLOP (encoder {:.1}, trunks {:.1}, MLPs {:.1}) in {ms:.0} ms = \
+         {rate:.0} GFLOP/s: {:.0} % of this run's f32 matmul peak ({peak_f32:.0} GFLOP/s); {bf16}",
+        work.total(),
+        work.encoder,
+        work.trunks,
+        work.mlps,
+        100.0 * rate / peak_f32
+    )
 }
 
 fn gflops(r: &Row) -> Option<f64> {
@@ -296,11 +326,23 @@ pub fn run(args: ProfileArgs) -> Result<()> {
             100.0 * r.ms / whole
         );
     }
-    let peak_f32 = rows
-        .iter()
-        .find(|r| r.table == "peak")
-        .and_then(gflops)
-        .unwrap_or(f64::NAN);
+    let peak = |name: &str| {
+        rows.iter()
+            .find(|r| r.table == "peak" && r.name.starts_with(name))
+            .and_then(gflops)
+            .unwrap_or(f64::NAN)
+    };
+    let (peak_f32, peak_bf16) = (peak("matmul f32"), peak("matmul bf16"));
+    println!(
+        "\n{}",
+        work_line(
+            &update_work(&spec, args.batch as i64),
+            whole,
+            peak_f32,
+            peak_bf16,
+            device
+        )
+    );
     // The layers alone are libtorch's whatever the update used.
     let kernels = if spec.native_convs {
         " (libtorch's kernels; the update above used the native ones)"

@@ -41,6 +41,58 @@ fn conv_out(size: i64, stride: i64) -> i64 {
     (size - 3) / stride + 1
 }
 
+/// One conv of the encoder (3×3, unpadded): its input, stride and output.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ConvLayer {
+    /// Input channels.
+    pub c_in: i64,
+    /// Input height.
+    pub height: i64,
+    /// Input width.
+    pub width: i64,
+    /// Stride (2 for the first conv, 1 after).
+    pub stride: i64,
+    /// Output channels ([`CHANNELS`]).
+    pub c_out: i64,
+    /// Output height.
+    pub out_height: i64,
+    /// Output width.
+    pub out_width: i64,
+}
+
+impl ConvLayer {
+    /// Length of its output, flattened.
+    pub fn out_len(&self) -> i64 {
+        self.c_out * self.out_height * self.out_width
+    }
+
+    /// Floating-point operations (2 per multiply-add) of one forward over `batch` images.
+    pub fn forward_flops(&self, batch: i64) -> f64 {
+        2.0 * (batch * self.out_height * self.out_width * self.c_out * self.c_in * 9) as f64
+    }
+}
+
+/// The encoder's convs, first to last, for observations of `channels × height × width`.
+pub fn conv_layers(channels: i64, height: i64, width: i64) -> Vec<ConvLayer> {
+    let (mut c_in, mut h, mut w) = (channels, height, width);
+    (0..CONV_INDICES.len())
+        .map(|i| {
+            let stride = if i == 0 { 2 } else { 1 };
+            let layer = ConvLayer {
+                c_in,
+                height: h,
+                width: w,
+                stride,
+                c_out: CHANNELS,
+                out_height: conv_out(h, stride),
+                out_width: conv_out(w, stride),
+            };
+            (c_in, h, w) = (layer.c_out, layer.out_height, layer.out_width);
+            layer
+        })
+        .collect()
+}
+
 impl Encoder {
     /// Registers `convnet.{0,2,4,6}.{weight,bias}` (PyTorch's `nn.Sequential` indices) for
     /// observations of `channels × height × width`. With `native`, the convolutions run on
@@ -55,29 +107,28 @@ impl Encoder {
         native: bool,
     ) -> Self {
         let net = path / "convnet";
+        let layers = conv_layers(channels, height, width);
         let mut convs = Vec::new();
         let mut shapes = Vec::new();
-        let (mut c, mut h, mut w) = (channels, height, width);
-        for (i, index) in CONV_INDICES.iter().enumerate() {
-            let stride = if i == 0 { 2 } else { 1 };
-            convs.push(Conv3x3::new(&net, index, c, CHANNELS, stride));
+        for (l, index) in layers.iter().zip(CONV_INDICES) {
+            convs.push(Conv3x3::new(&net, index, l.c_in, l.c_out, l.stride));
             shapes.push(ConvShape::new(
-                c as usize,
-                h as usize,
-                w as usize,
-                CHANNELS as usize,
+                l.c_in as usize,
+                l.height as usize,
+                l.width as usize,
+                l.c_out as usize,
                 3,
-                stride as usize,
+                l.stride as usize,
             ));
-            (c, h, w) = (CHANNELS, conv_out(h, stride), conv_out(w, stride));
         }
+        let last = layers.last().copied();
         Self {
             convs,
             shapes,
             precision,
             channels_last,
             native,
-            repr_dim: CHANNELS * h * w,
+            repr_dim: last.map_or(0, |l| l.out_len()),
         }
     }
 

@@ -8,4 +8,4 @@ pub mod native_conv;
 
 pub use actor::Actor;
 pub use critic::{Critic, HEADS};
-pub use encoder::{Encoder, EncoderTape};
+pub use encoder::{conv_layers, ConvLayer, Encoder, EncoderTape};
