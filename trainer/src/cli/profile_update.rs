@@ -168,7 +168,10 @@ fn layers(spec: AgentSpec, args: &ProfileArgs, device: Device) -> Vec<Row> {
         });
         // The first conv's input is the observation: no gradient flows to it.
         let x = if i == 0 { x } else { x.set_requires_grad(true) };
-        let g = layout(Tensor::randn([b, c_out, out_height, out_width], (kind, device)));
+        let g = layout(Tensor::randn(
+            [b, c_out, out_height, out_width],
+            (kind, device),
+        ));
         let inputs: Vec<&Tensor> = if i == 0 {
             vec![&w, &bias]
         } else {
