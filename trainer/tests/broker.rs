@@ -15,7 +15,7 @@ use common::{column, read_csv, scratch, trainer};
 use toml::Table;
 use trainer::broker::pace::{InFlight, REPORT_EVERY};
 use trainer::broker::setup::REMOTE_SEED_STREAMS;
-use trainer::broker::{run_description, LearnerBroker, RunShape};
+use trainer::broker::{run_description, LearnerBroker, Received, RunShape};
 use trainer::config::{Config, UserLayers};
 use trainer::env::make_env;
 use trainer::replay::ObsRef;
@@ -43,6 +43,23 @@ fn actor(url: &str, log: &Path, extra: &[&str]) -> Child {
 /// The learner's side of a run on the broker, without a learner (the test plays it).
 fn open_learner(url: &str, shape: RunShape, config: &Config) -> LearnerBroker {
     LearnerBroker::open(url, shape, run_description(config).unwrap(), None).unwrap()
+}
+
+/// The next episode the test's learner takes from the broker, within `limit`.
+fn next_episode(learner: &mut LearnerBroker, limit: Duration) -> Received {
+    let start = Instant::now();
+    loop {
+        learner.heartbeat_if_due().unwrap();
+        let mut got = learner.poll().unwrap();
+        if !got.is_empty() {
+            return got.remove(0);
+        }
+        assert!(
+            start.elapsed() < limit,
+            "no episode arrived within {limit:?}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
 
 fn wait_exit(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
@@ -81,19 +98,7 @@ fn pixel_frames_arrive_byte_identical() {
     learner.publish_limits(0, u64::MAX, u64::MAX).unwrap();
     let dir = scratch("broker-pixels");
     let mut child = actor(&server.url(), &dir.join("actor.log"), &[]);
-    let start = Instant::now();
-    let received = loop {
-        learner.heartbeat_if_due().unwrap();
-        let mut got = learner.poll().unwrap();
-        if !got.is_empty() {
-            break got.remove(0);
-        }
-        assert!(
-            start.elapsed() < Duration::from_secs(300),
-            "no episode arrived"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let received = next_episode(&mut learner, Duration::from_secs(300));
     learner.finish().unwrap();
     assert!(wait_exit(&mut child, Duration::from_secs(120)).success());
     assert_eq!(received.info.actor, 1);
@@ -243,18 +248,7 @@ fn a_remote_actor_is_held_to_the_ratio_within_its_episode() {
     learner
         .publish_limits(held.acting, held.acting, 501)
         .unwrap();
-    let received = loop {
-        learner.heartbeat_if_due().unwrap();
-        let mut got = learner.poll().unwrap();
-        if !got.is_empty() {
-            break got.remove(0);
-        }
-        assert!(
-            start.elapsed() < Duration::from_secs(120),
-            "no episode arrived"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let received = next_episode(&mut learner, Duration::from_secs(120));
     assert_eq!(received.episode.len(), 500);
     // The send took its progress report with it, in the same transaction, and the episode
     // taken in is no longer in the stream.
