@@ -11,9 +11,9 @@
 //! With `--broker URL`, actors on other machines (the `actor` binary, acting on the runtime with
 //! each policy version the learner exports) feed the same loop through Redis
 //! ([`crate::broker`]): they send whole episodes and report the steps of the one in progress
-//! every few steps ([`crate::broker::pace`]); the learner counts those steps as local actors' are, so
-//! it updates while remote episodes are acted and holds every actor within a report or two of
-//! the ratio; updates wait for data as with local actors.
+//! every few steps ([`crate::broker::pace`]); the learner counts those steps as it counts local
+//! actors', so it updates while remote episodes are acted and holds every actor within a
+//! report or two of the ratio; updates wait for data as with local actors.
 //!
 //! A stop request ([`crate::train::stop`]) ends the learner's loop at its next turn; the local
 //! actors end at their next step and hand back their episodes in progress, which go into the
