@@ -6,7 +6,10 @@
 //! to start an episode, one to go on within it. Past the seed phase both hold every actor
 //! within a report or two of the ratio, acting with a policy a few updates old; in the seed
 //! phase actors start episodes only while those counted will not fill the replay for the first
-//! update, and finish the ones they are in.
+//! update, and finish the ones they are in. The steps sent and not yet read from the stream
+//! count too: the learner reads them (`sent_steps` against the steps it took in) for its own
+//! count, and each actor adds them itself against the bounds, fresher than the learner's last
+//! publish (a learner busy with an update publishes late).
 //!
 //! Counted only once they arrived, whole episodes were acted one episode ahead of the learner
 //! with a policy an episode old, and a run's last episodes got no updates at all: a state
