@@ -9,11 +9,13 @@
 mod persist;
 mod prefetch;
 mod sample;
+mod shared;
 
 pub use acting::episode::{Episode, EpisodeShapeError, ObsRef};
 pub use persist::REPLAY_FILE;
 pub use prefetch::{PrefetchError, Prefetcher, Prepared};
 pub use sample::{BatchObs, HostBatch, SampleError};
+pub use shared::SharedReplay;
 
 use crate::obs_shape::{ObsShape, FRAME_CHANNELS};
 

@@ -3,11 +3,11 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender};
-use std::sync::{Arc, RwLock};
+use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use super::{Replay, SampleError};
+use super::{SampleError, SharedReplay};
 use crate::rng::Rng;
 
 /// A prepared batch and the sampler's RNG state right after drawing it (what a checkpoint
@@ -50,7 +50,7 @@ impl<T: Send + 'static> Prefetcher<T> {
     /// Starts a thread drawing batches of `batch_size` from `replay` with `rng`, converting each
     /// with `convert` and keeping up to `depth` ready.
     pub fn spawn<F, E>(
-        replay: Arc<RwLock<Replay>>,
+        replay: SharedReplay,
         batch_size: usize,
         augment: bool,
         mut rng: Rng,
@@ -70,8 +70,8 @@ impl<T: Send + 'static> Prefetcher<T> {
                 while !stop_worker.load(Ordering::Relaxed) {
                     let drawn = match replay.read() {
                         Ok(r) => r.sample(batch_size, augment, &mut rng),
-                        Err(_) => {
-                            let _ = tx.send(Err(PrefetchError::Poisoned));
+                        Err(e) => {
+                            let _ = tx.send(Err(e));
                             return;
                         }
                     };

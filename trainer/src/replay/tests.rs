@@ -1,4 +1,3 @@
-use std::sync::{Arc, RwLock};
 use std::time::Duration;
 
 use super::*;
@@ -282,15 +281,15 @@ fn prefetcher_delivers_and_its_rng_state_resumes_the_stream() {
     replay
         .add_episode(&pixel_episode(0, &[1.0; 6], &[1.0; 6]))
         .unwrap();
-    let replay = Arc::new(RwLock::new(replay));
-    let pf = Prefetcher::spawn(Arc::clone(&replay), 8, true, Rng::new(5), 2, |b| {
+    let replay = SharedReplay::new(replay);
+    let pf = Prefetcher::spawn(replay.clone(), 8, true, Rng::new(5), 2, |b| {
         Ok::<_, String>(b)
     });
     let first = pf.next_timeout(Duration::from_secs(10)).unwrap();
     let second = pf.next_timeout(Duration::from_secs(10)).unwrap();
     drop(pf);
     // A new sampler started from the first batch's RNG state draws the second batch again.
-    let resumed = Prefetcher::spawn(Arc::clone(&replay), 8, true, first.rng_after, 2, |b| {
+    let resumed = Prefetcher::spawn(replay.clone(), 8, true, first.rng_after, 2, |b| {
         Ok::<_, String>(b)
     });
     let again = resumed.next_timeout(Duration::from_secs(10)).unwrap();
@@ -304,18 +303,13 @@ fn prefetcher_reports_conversion_errors() {
     replay
         .add_episode(&pixel_episode(0, &[1.0; 6], &[1.0; 6]))
         .unwrap();
-    let pf = Prefetcher::spawn(
-        Arc::new(RwLock::new(replay)),
-        8,
-        true,
-        Rng::new(5),
-        2,
-        |_| Err::<(), _>("no device"),
-    );
+    let pf = Prefetcher::spawn(SharedReplay::new(replay), 8, true, Rng::new(5), 2, |_| {
+        Err::<(), _>("no device")
+    });
     let err = pf.next_timeout(Duration::from_secs(10)).unwrap_err();
     assert!(err.to_string().contains("no device"), "{err}");
     let empty = Replay::new(PIX, 2, 64, 1, 0.99);
-    let pf = Prefetcher::spawn(Arc::new(RwLock::new(empty)), 8, true, Rng::new(5), 2, |b| {
+    let pf = Prefetcher::spawn(SharedReplay::new(empty), 8, true, Rng::new(5), 2, |b| {
         Ok::<_, String>(b)
     });
     assert!(matches!(

@@ -21,7 +21,7 @@
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, Sender};
-use std::sync::{Arc, Mutex, RwLock};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -33,7 +33,7 @@ use crate::broker::{run_description, BrokerError, LearnerBroker, RunShape};
 use crate::config::Config;
 use crate::env::make_actor_env;
 use crate::export::PolicyVersions;
-use crate::replay::{Episode, Replay};
+use crate::replay::{Episode, SharedReplay};
 use crate::rng::Rng;
 use crate::train::background_eval::BackgroundEval;
 use crate::train::error::TrainError;
@@ -51,7 +51,7 @@ struct Board {
 
 /// What actors and the learner share.
 struct Shared {
-    replay: Arc<RwLock<Replay>>,
+    replay: SharedReplay,
     /// Agent steps started, over all actors.
     steps: AtomicU64,
     /// Steps the actors may start before waiting for the learner (until it can update: the
@@ -115,11 +115,7 @@ fn actor_loop(
             break;
         }
         if actor.step(step)?.last {
-            shared
-                .replay
-                .write()
-                .map_err(|_| crate::replay::PrefetchError::Poisoned)?
-                .add_episode(actor.episode())?;
+            shared.replay.write()?.add_episode(actor.episode())?;
             let report = EpisodeReport {
                 ret: actor.episode_return(),
                 length: actor.episode().len() as u64,
@@ -305,10 +301,7 @@ fn ingest(
     let started = Instant::now();
     let received = remote.broker.poll()?;
     for r in received {
-        s.replay()
-            .write()
-            .map_err(|_| crate::replay::PrefetchError::Poisoned)?
-            .add_episode(&r.episode)?;
+        s.replay().write()?.add_episode(&r.episode)?;
         let length = r.episode.len() as u64;
         let steps = shared.steps.fetch_add(length, Ordering::Relaxed) + length;
         s.set_steps(steps);
@@ -353,7 +346,7 @@ pub fn run(
         _ => Some(versions.compile()?),
     };
     let shared = Arc::new(Shared {
-        replay: Arc::clone(s.replay()),
+        replay: s.replay().clone(),
         steps: AtomicU64::new(s.counters().global_step),
         allowed: AtomicU64::new(0), // set by the learner's loop before actors may act
         stop: AtomicBool::new(false),

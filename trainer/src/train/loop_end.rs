@@ -31,10 +31,7 @@ impl LoopEnd {
             LoopEnd::Finished => s.checkpoint(),
             LoopEnd::Stopped { cut, broker } => {
                 {
-                    let mut replay = s
-                        .replay()
-                        .write()
-                        .map_err(|_| crate::replay::PrefetchError::Poisoned)?;
+                    let mut replay = s.replay().write()?;
                     for episode in cut.iter().filter(|e| !e.is_empty()) {
                         replay.add_episode(episode)?;
                     }

@@ -3,7 +3,6 @@
 
 use crate::obs_shape::ObsShape;
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, RwLock};
 use std::time::Instant;
 
 use tch::Device;
@@ -15,7 +14,7 @@ use crate::config::{Config, ConfigError, ConvKernels, ObsMode};
 use crate::csv_log::Row;
 use crate::device;
 use crate::env::AgentEnv;
-use crate::replay::{Prefetcher, Replay, REPLAY_FILE};
+use crate::replay::{Prefetcher, Replay, SharedReplay, REPLAY_FILE};
 use crate::rng::Rng;
 use crate::run_dir::{self, Versions};
 use crate::run_lock::RunLock;
@@ -36,7 +35,7 @@ pub struct Session {
     dir: PathBuf,
     agent: Agent,
     /// Shared with the sampler thread and the actors.
-    replay: Arc<RwLock<Replay>>,
+    replay: SharedReplay,
     schedule: Schedule,
     progress: Progress,
     logs: RunLogs,
@@ -197,7 +196,7 @@ impl Session {
             config,
             dir,
             agent,
-            replay: Arc::new(RwLock::new(replay)),
+            replay: SharedReplay::new(replay),
             schedule,
             progress,
             metrics: MetricsAcc::default(),
@@ -221,7 +220,7 @@ impl Session {
     }
 
     /// The replay, shared with the sampler thread and actors.
-    pub fn replay(&self) -> &Arc<RwLock<Replay>> {
+    pub fn replay(&self) -> &SharedReplay {
         &self.replay
     }
 
@@ -310,7 +309,7 @@ impl Session {
         let device = self.agent.device();
         let channels_last = self.config.channels_last;
         Prefetcher::spawn(
-            Arc::clone(&self.replay),
+            self.replay.clone(),
             self.config.batch_size,
             self.config.obs == ObsMode::Pixels,
             self.position.sampler_rng.clone(),
@@ -531,10 +530,7 @@ impl Session {
         self.position.counters.wall_seconds = self.wall();
         if self.config.save_replay {
             // The replay first: a checkpoint that says it has a replay always finds one.
-            let replay = self
-                .replay
-                .read()
-                .map_err(|_| crate::replay::PrefetchError::Poisoned)?;
+            let replay = self.replay.read()?;
             replay.save(&self.dir.join(REPLAY_FILE))?;
         }
         let state = TrainState {

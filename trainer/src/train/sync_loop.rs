@@ -78,10 +78,7 @@ pub fn run(
         }
         if last {
             {
-                let mut replay = s
-                    .replay()
-                    .write()
-                    .map_err(|_| crate::replay::PrefetchError::Poisoned)?;
+                let mut replay = s.replay().write()?;
                 replay.add_episode(&episode)?;
                 replay_steps = replay.steps_added();
             }
