@@ -1,7 +1,10 @@
 //! One actor: the environment, the policy it acts with (the exported graph on
 //! `runtime::Policy`) and that policy's version, DrQ-v2's exploration, its own random stream and
-//! the episode in progress. Every acting loop — the in-process actor, actor processes, remote
-//! actors — steps one of these; what it records is what the learner's replay takes.
+//! the episode in progress. Every acting loop steps one of these — actor threads, actor
+//! processes and remote actors with their own runtime policy ([`Actor::step`]), the 1-actor
+//! loop around the learner's libtorch policy, which changes every other step
+//! ([`Actor::act_around`], then [`Actor::take_action`]); what it records is what the learner's
+//! replay takes.
 
 use crate::env::{AgentEnv, EnvError, HostObs};
 use crate::episode::{Episode, EpisodeShapeError};
@@ -46,24 +49,43 @@ pub enum ActError {
 }
 
 /// What one step did.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Stepped {
     /// Reward summed over the action repeats.
     pub reward: f32,
     /// The episode is over (its time limit, or a physics error without a step recorded).
     pub last: bool,
+    /// The physics error that ended the episode without this step (dm_control's
+    /// `PhysicsError`), if one did.
+    pub physics_error: Option<String>,
 }
 
 /// One actor (see the module docs).
 pub struct Actor {
     env: Box<dyn AgentEnv>,
     policy: Option<(runtime::Policy, u64)>,
-    exploration: Exploration,
-    rng: Rng,
+    explorer: Explorer,
     episode: Episode,
     episode_return: f64,
-    /// The action of the step being taken (one buffer: a step allocates nothing).
+}
+
+/// The exploration, its random stream and the action of the step being taken (one buffer: a
+/// step allocates nothing).
+struct Explorer {
+    exploration: Exploration,
+    rng: Rng,
     action: Vec<f32>,
+}
+
+impl Explorer {
+    /// The training action at `step` around `mean` (uniform without one or in the seed phase).
+    fn explore(&mut self, mean: Option<&[f32]>, action_dim: usize, step: u64) -> &[f32] {
+        let e = &self.exploration;
+        let std = e.schedule.value(step);
+        let (rng, action) = (&mut self.rng, &mut self.action);
+        explore_into(mean, action_dim, step, e.seed_steps, std, rng, action);
+        action
+    }
 }
 
 impl Actor {
@@ -73,11 +95,13 @@ impl Actor {
         Actor {
             env,
             policy: None,
-            exploration,
-            rng,
+            explorer: Explorer {
+                exploration,
+                rng,
+                action: Vec::new(),
+            },
             episode,
             episode_return: 0.0,
-            action: Vec::new(),
         }
     }
 
@@ -128,29 +152,35 @@ impl Actor {
         }
     }
 
-    /// One exploring step at agent step `step` (the run's count, which sets σ and the seed
-    /// phase): the training action, the env step and its record in the episode.
-    pub fn step(&mut self, step: u64) -> Result<Stepped, ActError> {
-        let e = self.exploration;
-        let action_dim = self.env.action_dim();
+    /// The current observation (what a policy held elsewhere acts on: [`Actor::act_around`]).
+    pub fn observation(&self) -> HostObs<'_> {
+        self.env.observation()
+    }
+
+    /// Chooses the training action at agent step `step` (the run's count, which sets σ and the
+    /// seed phase) around this actor's own policy; [`Actor::take_action`] then takes it.
+    pub fn act(&mut self, step: u64) -> Result<&[f32], ActError> {
         // The policy's output is read in place (no copy) and the action written into the
         // actor's one buffer.
         let mean = match self.policy.as_mut() {
-            Some((policy, version)) if step >= e.seed_steps => {
+            Some((policy, version)) if step >= self.explorer.exploration.seed_steps => {
                 Some(act_on(policy, *version, self.env.observation())?)
             }
             _ => None,
         };
-        explore_into(
-            mean,
-            action_dim,
-            step,
-            e.seed_steps,
-            e.schedule.value(step),
-            &mut self.rng,
-            &mut self.action,
-        );
-        let action = &self.action;
+        Ok(self.explorer.explore(mean, self.env.action_dim(), step))
+    }
+
+    /// Chooses the training action at agent step `step` around `mean`, the mean action of a
+    /// policy the caller holds on [`Actor::observation`] (the 1-actor loop's libtorch policy,
+    /// which the learner updates between steps); None acts uniformly, as the seed phase does.
+    pub fn act_around(&mut self, step: u64, mean: Option<&[f32]>) -> &[f32] {
+        self.explorer.explore(mean, self.env.action_dim(), step)
+    }
+
+    /// Takes the action chosen last in the environment and records the step in the episode.
+    pub fn take_action(&mut self) -> Result<Stepped, ActError> {
+        let action = &self.explorer.action;
         match self.env.step(action) {
             Ok(out) => {
                 self.episode
@@ -159,6 +189,7 @@ impl Actor {
                 Ok(Stepped {
                     reward: out.reward,
                     last: out.last,
+                    physics_error: None,
                 })
             }
             // dm_control's PhysicsError: the episode ends without the step, as its time
@@ -166,9 +197,16 @@ impl Actor {
             Err(e) if e.is_physics() => Ok(Stepped {
                 reward: 0.0,
                 last: true,
+                physics_error: Some(e.to_string()),
             }),
             Err(e) => Err(e.into()),
         }
+    }
+
+    /// One exploring step at agent step `step`: [`Actor::act`], then [`Actor::take_action`].
+    pub fn step(&mut self, step: u64) -> Result<Stepped, ActError> {
+        self.act(step)?;
+        self.take_action()
     }
 
     /// The episode in progress (or just finished).
@@ -188,7 +226,7 @@ impl Actor {
 
     /// The random stream (checkpointed by the trainer).
     pub fn rng(&self) -> &Rng {
-        &self.rng
+        &self.explorer.rng
     }
 }
 
