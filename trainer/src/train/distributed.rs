@@ -13,14 +13,15 @@
 //! ([`crate::broker`]): they send whole episodes and report the steps of the one in progress
 //! every few steps ([`crate::broker::pace`]); the learner counts those steps as it counts local
 //! actors', so it updates while remote episodes are acted and holds every actor within a
-//! report or two of the ratio; updates wait for data as with local actors.
+//! report or two of the ratio; updates wait for data as with local actors. The learner takes
+//! both kinds' episodes through one interface ([`crate::train::episode_source`]).
 //!
 //! A stop request ([`crate::train::stop`]) ends the learner's loop at its next turn; the local
 //! actors end at their next step and hand back their episodes in progress, which go into the
 //! replay cut short before the checkpoint. Remote actors wait for the resumed learner.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{self, Receiver, Sender};
+use std::sync::mpsc::{self, Sender};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -36,6 +37,9 @@ use crate::export::PolicyVersions;
 use crate::replay::{Episode, SharedReplay};
 use crate::rng::Rng;
 use crate::train::background_eval::BackgroundEval;
+use crate::train::episode_source::{
+    take_episodes, ActorMessage, Arrival, EpisodeSource, LocalEpisodes,
+};
 use crate::train::error::TrainError;
 use crate::train::loop_end::LoopEnd;
 use crate::train::ratio_gate::RatioGate;
@@ -59,20 +63,6 @@ struct Shared {
     allowed: AtomicU64,
     stop: AtomicBool,
     board: Board,
-}
-
-/// A finished episode, reported to the learner.
-struct EpisodeReport {
-    ret: f64,
-    length: u64,
-    seconds: f64,
-    actor: usize,
-    rng: Rng,
-}
-
-enum ActorMessage {
-    Episode(EpisodeReport),
-    Failed(usize, String),
 }
 
 struct ActorSetup {
@@ -116,12 +106,12 @@ fn actor_loop(
         }
         if actor.step(step)?.last {
             shared.replay.write()?.add_episode(actor.episode())?;
-            let report = EpisodeReport {
-                ret: actor.episode_return(),
+            let report = Arrival {
+                episode_return: actor.episode_return(),
                 length: actor.episode().len() as u64,
                 seconds: started.elapsed().as_secs_f64(),
-                actor: setup.index,
-                rng: actor.rng().clone(),
+                actor: format!("local-{}", setup.index),
+                rng: Some((setup.index, actor.rng().clone())),
             };
             if tx.send(ActorMessage::Episode(report)).is_err() {
                 break; // the learner is gone
@@ -131,6 +121,35 @@ fn actor_loop(
         }
     }
     Ok(actor.episode().clone())
+}
+
+/// The actor threads, asked to stop and joined however the learner's loop ends, an early
+/// error included (a thread still acting while the process exits crashed in the libraries'
+/// global destructors).
+struct ActorThreads {
+    shared: Arc<Shared>,
+    handles: Vec<JoinHandle<Option<Episode>>>,
+}
+
+impl ActorThreads {
+    /// Stops and joins them; returns the episodes in progress of those that ended well.
+    fn join(mut self) -> Vec<Episode> {
+        self.stop_and_join()
+    }
+
+    fn stop_and_join(&mut self) -> Vec<Episode> {
+        self.shared.stop.store(true, Ordering::Relaxed);
+        self.handles
+            .drain(..)
+            .filter_map(|h| h.join().ok().flatten())
+            .collect()
+    }
+}
+
+impl Drop for ActorThreads {
+    fn drop(&mut self) {
+        self.stop_and_join();
+    }
 }
 
 /// The learner's policy versions: each exported once (the ONNX `trainer export` writes for
@@ -194,23 +213,6 @@ fn publish(
     if let Some(r) = remote {
         r.version = policy_version(s);
         r.broker.publish_policy(r.version, &versions.onnx)?;
-    }
-    Ok(())
-}
-
-fn handle(s: &mut Session, rx: &Receiver<ActorMessage>, shared: &Shared) -> Result<(), TrainError> {
-    while let Ok(message) = rx.try_recv() {
-        match message {
-            ActorMessage::Episode(r) => {
-                s.set_steps(shared.steps.load(Ordering::Relaxed));
-                s.set_actor_rng(r.actor, r.rng);
-                let fps = (r.length * s.config().action_repeat as u64) as f64 / r.seconds.max(1e-9);
-                s.log_episode(r.ret, r.length, fps, &format!("local-{}", r.actor))?;
-            }
-            ActorMessage::Failed(actor, message) => {
-                return Err(TrainError::Actor { actor, message })
-            }
-        }
     }
     Ok(())
 }
@@ -284,51 +286,56 @@ fn open_remote(
     Ok(remote)
 }
 
-/// Takes the episodes remote actors sent into the replay and logs them, and reads the remote
-/// steps not yet taken in (episodes in the stream and in progress); renews the heartbeat
-/// (republishing the policy to a broker that lost it).
-fn ingest(
-    s: &mut Session,
-    remote: &mut Remote,
-    shared: &Shared,
-    versions: &Versions,
-) -> Result<(), TrainError> {
-    if remote.broker.heartbeat_if_due()? {
-        remote
-            .broker
-            .publish_policy(remote.version, &versions.onnx)?;
+impl Remote {
+    /// Renews the heartbeat when due, republishing the policy to a broker that lost it.
+    fn keep_alive(&mut self, versions: &Versions) -> Result<(), TrainError> {
+        if self.broker.heartbeat_if_due()? {
+            self.broker.publish_policy(self.version, &versions.onnx)?;
+        }
+        Ok(())
     }
-    let started = Instant::now();
-    let received = remote.broker.poll()?;
-    for r in received {
-        s.replay().write()?.add_episode(&r.episode)?;
-        let length = r.episode.len() as u64;
-        let steps = shared.steps.fetch_add(length, Ordering::Relaxed) + length;
-        s.set_steps(steps);
-        remote.episodes += 1;
-        let fps = (length * s.config().action_repeat as u64) as f64 / r.info.seconds.max(1e-9);
-        s.log_episode(
-            r.info.episode_return,
-            length,
-            fps,
-            &format!("remote-{}", r.info.actor),
-        )?;
+}
+
+/// The remote actors' episodes: read from the broker's stream and put into the replay here.
+impl EpisodeSource for Remote {
+    fn take(&mut self, s: &mut Session, steps: &AtomicU64) -> Result<Vec<Arrival>, TrainError> {
+        let started = Instant::now();
+        let mut arrived = Vec::new();
+        for r in self.broker.poll()? {
+            s.replay().write()?.add_episode(&r.episode)?;
+            let length = r.episode.len() as u64;
+            steps.fetch_add(length, Ordering::Relaxed);
+            self.episodes += 1;
+            arrived.push(Arrival {
+                episode_return: r.info.episode_return,
+                length,
+                seconds: r.info.seconds,
+                actor: format!("remote-{}", r.info.actor),
+                rng: None,
+            });
+        }
+        self.ingest_seconds += started.elapsed().as_secs_f64();
+        // The session checkpoints the cursor with the replay and counters it matches; copied
+        // only when it moved (every checkpoint, the regular ones and those after a failure,
+        // sees it).
+        let cursor = self.broker.cursor();
+        let moved = s
+            .broker_cursor()
+            .is_none_or(|c| c.last_id != cursor.last_id || c.max_actor != cursor.max_actor);
+        if moved {
+            s.set_broker_cursor(cursor.clone());
+        }
+        // The remote steps not yet taken in: episodes in the stream and in progress.
+        self.in_flight = self.broker.in_flight()?;
+        for note in self.broker.take_notes() {
+            s.progress().note(&note);
+        }
+        Ok(arrived)
     }
-    remote.ingest_seconds += started.elapsed().as_secs_f64();
-    // The session checkpoints the cursor with the replay and counters it matches; copied only
-    // when it moved (every checkpoint, the regular ones and those after a failure, sees it).
-    let cursor = remote.broker.cursor();
-    let moved = s
-        .broker_cursor()
-        .is_none_or(|c| c.last_id != cursor.last_id || c.max_actor != cursor.max_actor);
-    if moved {
-        s.set_broker_cursor(cursor.clone());
+
+    fn in_flight(&self) -> InFlight {
+        self.in_flight
     }
-    remote.in_flight = remote.broker.in_flight()?;
-    for note in remote.broker.take_notes() {
-        s.progress().note(&note);
-    }
-    Ok(())
 }
 
 /// Runs N local actors (and, with a broker, the remote ones) and the learner until
@@ -359,6 +366,7 @@ pub fn run(
     let train_steps = s.config().train_steps();
     let every = s.config().update_every_steps;
     let (tx, rx) = mpsc::channel();
+    let mut local = LocalEpisodes::new(rx);
     let mut cpu_spec = *s.agent().spec();
     cpu_spec.channels_last = false; // single observations: NCHW is as fast and simpler
 
@@ -383,7 +391,10 @@ pub fn run(
         },
         None => None,
     };
-    let mut handles: Vec<JoinHandle<Option<Episode>>> = Vec::new();
+    let mut threads = ActorThreads {
+        shared: Arc::clone(&shared),
+        handles: Vec::new(),
+    };
     for index in 0..s.config().actors {
         let setup = ActorSetup {
             index,
@@ -411,15 +422,8 @@ pub fn run(
                 actor: index,
                 message: format!("cannot start its thread: {e}"),
             });
-        match handle {
-            Ok(h) => handles.push(h),
-            Err(e) => {
-                // No thread outlives the error: the ones started stop at their next step.
-                shared.stop.store(true, Ordering::Relaxed);
-                handles.into_iter().for_each(|h| drop(h.join()));
-                return Err(e);
-            }
-        }
+        // On an error the threads started are stopped and joined (`ActorThreads`' drop).
+        threads.handles.push(handle?);
     }
     drop(tx);
     let prefetcher = s.prefetcher();
@@ -435,10 +439,11 @@ pub fn run(
             if stop.is_requested() {
                 return Ok(true);
             }
+            take_episodes(s, &mut local, &shared.steps)?;
             if let Some(r) = remote.as_mut() {
-                ingest(s, r, &shared, &versions)?;
+                r.keep_alive(&versions)?;
+                take_episodes(s, r, &shared.steps)?;
             }
-            handle(s, &rx, &shared)?;
             let steps = shared.steps.load(Ordering::Relaxed).min(train_steps);
             s.set_steps(steps);
             s.progress().set_frame(s.frame());
@@ -456,7 +461,7 @@ pub fn run(
             if steps >= train_steps {
                 break;
             }
-            let in_flight = remote.as_ref().map_or(InFlight::default(), |r| r.in_flight);
+            let in_flight = remote.as_ref().map_or(local.in_flight(), |r| r.in_flight());
             // The steps the ratio counts: those taken in, and the remote ones not yet (episodes
             // in the stream and in progress; a dead actor's until its report goes stale).
             let counted = shared.steps.load(Ordering::Relaxed) + in_flight.steps();
@@ -491,11 +496,7 @@ pub fn run(
         }
         Ok(false)
     })();
-    shared.stop.store(true, Ordering::Relaxed);
-    let in_progress: Vec<Episode> = handles
-        .into_iter()
-        .filter_map(|h| h.join().ok().flatten())
-        .collect();
+    let in_progress = threads.join();
     // A stop request that ended a wait for the broker is a stop like any other.
     let result = match result {
         Err(TrainError::Broker(BrokerError::Interrupted { .. })) => Ok(true),
@@ -510,13 +511,13 @@ pub fn run(
         }
         Err(e) => return Err(e),
         Ok(true) => {
-            wind_down(s, &rx, &shared, background)?;
+            wind_down(s, &mut local, &shared, background)?;
             let broker = remote.is_some();
             let cut = in_progress;
             (LoopEnd::Stopped { cut, broker }, Ok(()))
         }
         Ok(false) => {
-            handle(s, &rx, &shared)?;
+            take_episodes(s, &mut local, &shared.steps)?;
             s.set_steps(shared.steps.load(Ordering::Relaxed));
             let final_eval = s.final_background_eval(&mut background, eval_seed);
             background.finish();
@@ -537,11 +538,11 @@ pub fn run(
 /// in progress).
 fn wind_down(
     s: &mut Session,
-    rx: &Receiver<ActorMessage>,
+    local: &mut LocalEpisodes,
     shared: &Shared,
     mut background: BackgroundEval,
 ) -> Result<(), TrainError> {
-    handle(s, rx, shared)?;
+    take_episodes(s, local, &shared.steps)?;
     let train_steps = s.config().train_steps();
     s.set_steps(shared.steps.load(Ordering::Relaxed).min(train_steps));
     if background.in_flight() {

@@ -6,6 +6,7 @@ pub mod acting;
 mod background_eval;
 mod clock;
 mod distributed;
+mod episode_source;
 pub mod error;
 pub mod eval;
 mod loop_end;
