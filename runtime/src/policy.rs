@@ -161,8 +161,14 @@ impl PolicyInfo {
 #[derive(Debug)]
 pub struct PolicyModel {
     info: PolicyInfo,
-    native: Option<Program>,
-    tract: Option<TractEngine>,
+    engine: Engine,
+}
+
+/// The engine that runs a model: one of them, always.
+#[derive(Debug)]
+enum Engine {
+    Native(Program),
+    Tract(TractEngine),
 }
 
 /// An observation passed to [`Policy::act`]: raw bytes or floats, C order, batch
@@ -360,11 +366,9 @@ impl Policy {
         }
         let out: &[f32] = match &mut self.state {
             State::Native { bufs, actions } => {
-                let program = self
-                    .model
-                    .native
-                    .as_ref()
-                    .expect("native state has a program");
+                let Engine::Native(program) = &self.model.engine else {
+                    unreachable!("a native state is made for a native model only")
+                };
                 let batch = info.batch;
                 if batch == 1 {
                     run_native(program, bufs, obs, self.team.as_ref())
@@ -383,11 +387,9 @@ impl Policy {
                 }
             }
             State::Tract { state, out } => {
-                let tract = self
-                    .model
-                    .tract
-                    .as_ref()
-                    .expect("tract state has an engine");
+                let Engine::Tract(tract) = &self.model.engine else {
+                    unreachable!("a tract state is made for a tract model only")
+                };
                 let input = match obs {
                     Obs::U8(b) => tract.input_tensor(Some(b), None),
                     Obs::F32(f) => tract.input_tensor(None, Some(f)),
@@ -405,7 +407,7 @@ impl Policy {
     /// Runs the native program step by step on one observation, calling `each(step_index)`
     /// after each step (for per-step profiles). `None` when the policy runs on tract.
     pub fn run_observed(&mut self, bytes: &[u8], each: impl FnMut(usize)) -> Option<()> {
-        let program = self.model.native.as_ref()?;
+        let program = self.model.program()?;
         let State::Native { bufs, .. } = &mut self.state else {
             return None;
         };
@@ -774,44 +776,53 @@ impl PolicyModel {
             (Some(t), EngineKind::Tract) => t.unoptimised().map(str::to_string),
             _ => None,
         };
-        let mut model = Arc::new(PolicyModel {
-            info: PolicyInfo {
-                path: path.to_path_buf(),
-                input_name: file.input_name.clone(),
-                output_name: file.output_name.clone(),
-                input_type: file.input_type,
-                batch: signature.input_shape[0],
-                batch_symbol,
-                input_shape: signature.input_shape,
-                action_dim,
-                obs_kind: signature.obs_kind,
-                task: signature.task,
-                metadata: file.metadata.clone(),
-                engine,
-                native_unavailable,
-                kernels: (engine == EngineKind::Native).then_some(isa),
-                dense_weights: if engine == EngineKind::Native {
-                    opts.dense_weights
-                } else {
-                    WeightPrecision::F32
-                },
-                tract_unoptimised,
-            },
-            native,
-            tract: if engine == EngineKind::Tract || opts.verify {
-                tract
+        let info = PolicyInfo {
+            path: path.to_path_buf(),
+            input_name: file.input_name.clone(),
+            output_name: file.output_name.clone(),
+            input_type: file.input_type,
+            batch: signature.input_shape[0],
+            batch_symbol,
+            input_shape: signature.input_shape,
+            action_dim,
+            obs_kind: signature.obs_kind,
+            task: signature.task,
+            metadata: file.metadata.clone(),
+            engine,
+            native_unavailable,
+            kernels: (engine == EngineKind::Native).then_some(isa),
+            dense_weights: if engine == EngineKind::Native {
+                opts.dense_weights
             } else {
-                None
+                WeightPrecision::F32
             },
-        });
-        if engine == EngineKind::Native && model.tract.is_some() {
-            model.verify_against_tract()?;
-            // The check is done: do not keep a second copy of the weights in memory.
-            if let Some(m) = Arc::get_mut(&mut model) {
-                m.tract = None;
+            tract_unoptimised,
+        };
+        match (native, tract) {
+            (Some(program), tract) => {
+                let model = Arc::new(PolicyModel {
+                    info,
+                    engine: Engine::Native(program),
+                });
+                if let (Some(tract), true) = (tract, opts.verify) {
+                    // tract's plan lives only for the check (no second copy of the weights).
+                    let reference = Arc::new(PolicyModel {
+                        info: model.info.clone(),
+                        engine: Engine::Tract(tract),
+                    });
+                    model.verify_against(&reference)?;
+                }
+                Ok(model)
             }
+            (None, Some(tract)) => Ok(Arc::new(PolicyModel {
+                info,
+                engine: Engine::Tract(tract),
+            })),
+            (None, None) => Err(prepare_error(
+                path,
+                "neither engine was built for this graph (report this model)".to_string(),
+            )),
         }
-        Ok(model)
     }
 
     /// What the policy is.
@@ -821,30 +832,35 @@ impl PolicyModel {
 
     /// The compiled native program, when the native engine runs this policy.
     pub fn program(&self) -> Option<&Program> {
-        self.native.as_ref()
+        match &self.engine {
+            Engine::Native(program) => Some(program),
+            Engine::Tract(_) => None,
+        }
     }
 
     /// tract's plan, when the tract engine runs this policy.
     pub fn tract(&self) -> Option<&TractEngine> {
-        self.tract.as_ref()
+        match &self.engine {
+            Engine::Tract(tract) => Some(tract),
+            Engine::Native(_) => None,
+        }
     }
 
     /// A new policy (its own working memory) sharing this model.
     pub fn policy(self: &Arc<Self>) -> Result<Policy> {
         let batched = self.info.batch > 1;
-        let state = match (&self.native, &self.tract) {
-            (Some(prog), _) => State::Native {
+        let state = match &self.engine {
+            Engine::Native(prog) => State::Native {
                 bufs: prog.buffers(),
                 actions: vec![0.0; if batched { self.info.action_len() } else { 0 }],
             },
-            (None, Some(t)) => State::Tract {
+            Engine::Tract(t) => State::Tract {
                 state: Box::new(
                     t.state()
                         .map_err(|e| RuntimeError::Inference(format!("{e:#}")))?,
                 ),
                 out: Vec::with_capacity(self.info.action_len()),
             },
-            (None, None) => unreachable!("a model has at least one engine"),
         };
         Ok(Policy {
             model: Arc::clone(self),
@@ -853,33 +869,16 @@ impl PolicyModel {
         })
     }
 
-    /// A policy on tract's plan, when the model has one (the tract engine, or during the
-    /// load-time check).
-    pub fn tract_policy(self: &Arc<Self>) -> Option<Result<Policy>> {
-        let t = self.tract.as_ref()?;
-        Some(
-            t.state()
-                .map(|s| Policy {
-                    model: Arc::clone(self),
-                    team: None,
-                    state: State::Tract {
-                        state: Box::new(s),
-                        out: Vec::new(),
-                    },
-                })
-                .map_err(|e| RuntimeError::Inference(format!("{e:#}"))),
-        )
-    }
-
-    /// Runs a deterministic pseudo-random observation through both engines.
-    fn verify_against_tract(self: &Arc<Self>) -> Result<()> {
+    /// Runs a deterministic pseudo-random observation through this (native) model and
+    /// `reference`, the same graph on tract.
+    fn verify_against(self: &Arc<Self>, reference: &Arc<Self>) -> Result<()> {
         let (bytes, floats) = probe_observation(self.info.input_type, self.info.obs_len());
         let obs = match self.info.input_type {
             ElemType::U8 => Obs::U8(&bytes),
             ElemType::F32 => Obs::F32(&floats),
         };
         let native = self.policy()?.act_unchecked(obs)?.to_vec();
-        let reference = self.tract_policy_act(obs)?;
+        let reference = reference.policy()?.act_unchecked(obs)?.to_vec();
         // Agreement includes agreeing on non-finite values (a NaN model is refused at act).
         match self.info.dense_weights {
             WeightPrecision::F32 if !outputs_agree(&native, &reference) => {
@@ -900,11 +899,6 @@ impl PolicyModel {
             }
             _ => Ok(()),
         }
-    }
-
-    fn tract_policy_act(self: &Arc<Self>, obs: Obs<'_>) -> Result<Vec<f32>> {
-        let mut p = self.tract_policy().expect("verification builds tract")?;
-        Ok(p.act_unchecked(obs)?.to_vec())
     }
 }
 
