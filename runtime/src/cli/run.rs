@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use dmc::video::GifRecorder;
 use dmc::{PixelEnv, PixelOptions, StateEnv};
+use runtime::contract::CHANNELS_PER_FRAME;
 use runtime::flags::Hertz;
 use runtime::realtime::{self, RealtimeApplied, RealtimeOptions};
 use runtime::schedule::{FixedRateScheduler, MonotonicClock, DEFAULT_SPIN};
@@ -210,12 +211,20 @@ pub fn run(args: Args) -> Result<()> {
                     "pixel policy input {shape:?} is channels last ([1, H, W, 3·stack], as JAX/Flax and TensorFlow export images); `runtime run` renders channels first ([1, 3·stack, H, W]): export the policy with channels-first input, or feed it through the Rust API or the C ABI in its own layout"
                 );
             }
-            if shape.len() != 4 || !shape[1].is_multiple_of(3) || shape[2] != shape[3] {
+            if shape.len() != 4
+                || !shape[1].is_multiple_of(CHANNELS_PER_FRAME)
+                || shape[2] != shape[3]
+            {
                 bail!("pixel policy input {:?} is not [1, 3·stack, S, S]", shape);
             }
+            // The frame stack the policy was trained with (its metadata, checked against the
+            // input when the file was read); a file without d3rq metadata has only its input's
+            // channels to go by.
+            let frame_stack =
+                meta.map_or(shape[1] / CHANNELS_PER_FRAME, |m| m.frame_stack as usize);
             let opts = PixelOptions {
                 size: shape[2] as u32,
-                frame_stack: shape[1] / 3,
+                frame_stack,
                 action_repeat,
                 look,
                 camera: None,
