@@ -31,6 +31,9 @@ pub mod schedule;
 pub mod stats;
 
 pub use contract::{ElemType, ObsKind, PolicyMetadata};
+/// How the convolution kernels block an output row into register blocks of pixels (the
+/// trainer's native convolutions use the same rule).
+pub use engine::kernels::conv::block_for as conv_row_block;
 pub use engine::kernels::Isa;
 pub use engine::EngineKind;
 pub use error::{Result, RuntimeError};

@@ -222,9 +222,8 @@ struct Block<'a> {
 
 /// Of the pixel-block sizes `blocks`, the one computing the fewest pixels for a row of
 /// `width` (the last block of a row overlaps the previous one), or 1 for rows narrower than
-/// every block.
-#[cfg(target_arch = "x86_64")]
-fn block_for(width: usize, blocks: &[usize]) -> usize {
+/// every block. (The trainer's native convolutions block their rows the same way.)
+pub fn block_for(width: usize, blocks: &[usize]) -> usize {
     blocks
         .iter()
         .copied()

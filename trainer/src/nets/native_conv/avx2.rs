@@ -13,15 +13,10 @@ use super::{ConvShape, Epilogue, TAP_BLOCK};
 /// Output pixels per register block of the forward kernel, largest first.
 const BLOCKS: [usize; 3] = [6, 5, 4];
 
-/// Of [`BLOCKS`], the one computing the fewest pixels for a row of `width` (the last block of
-/// a row overlaps the one before), or 1 for rows narrower than every block.
+/// Of [`BLOCKS`], the one computing the fewest pixels for a row of `width` (the runtime's
+/// rule: the last block of a row overlaps the one before).
 fn block_for(width: usize) -> usize {
-    BLOCKS
-        .iter()
-        .copied()
-        .filter(|&p| p <= width)
-        .min_by_key(|&p| (width.div_ceil(p) * p, usize::MAX - p))
-        .unwrap_or(1)
+    runtime::conv_row_block(width, &BLOCKS)
 }
 
 /// `out[n][oy][ox][co] = then(bias[co] + Σ_tap x[n][oy·s + ky][ox·s + kx][ci] · w[tap][co])`
