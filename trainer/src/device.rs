@@ -1,4 +1,5 @@
-//! Picking the compute device and thread count.
+//! Picking the compute device and thread count, the precision and the conv kernels for it:
+//! what this machine can run (CPU probing) and what it runs best.
 //!
 //! torch-sys links `libtorch_cuda.so` only when the linker sees a symbol used from it, and the
 //! trainer uses none directly, so the CUDA backend is loaded here at run time with `dlopen`
@@ -8,9 +9,145 @@
 
 use std::ffi::{CStr, CString};
 
+use serde::{Deserialize, Serialize};
 use tch::Device;
 
-use crate::config::DeviceChoice;
+/// Where tensors live.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DeviceChoice {
+    /// The CPU.
+    Cpu,
+    /// The first CUDA GPU (an error if libtorch has none).
+    Cuda,
+    /// CUDA if available, else the CPU.
+    Auto,
+}
+
+/// Numeric precision of a part of the networks' compute.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// bf16 where the device computes it natively (a CPU with AVX512-BF16 or AMX), else f32;
+    /// f32 on CUDA (bf16 learning was measured on the CPU only). Resolved when a run starts.
+    Auto,
+    /// Everything in f32.
+    F32,
+    /// bfloat16 compute with f32 master weights (autocast-style): inputs and weights are cast
+    /// for the matmul / convolution, normalisation, softmax and losses stay f32.
+    Bf16,
+}
+
+impl Precision {
+    /// The tensor kind of the compute (`Auto` unresolved computes in f32).
+    pub fn kind(self) -> tch::Kind {
+        match self {
+            Precision::Bf16 => tch::Kind::BFloat16,
+            Precision::F32 | Precision::Auto => tch::Kind::Float,
+        }
+    }
+
+    /// `Auto` made concrete for `device`; explicit choices are kept.
+    pub fn resolve(self, device: tch::Device) -> Precision {
+        match (self, device) {
+            (Precision::Auto, tch::Device::Cpu) if cpu_has_native_bf16() => Precision::Bf16,
+            (Precision::Auto, _) => Precision::F32,
+            (p, _) => p,
+        }
+    }
+}
+
+/// Which kernels run the conv encoder where it runs on the CPU: the learner on a CPU device,
+/// and the actors' and evaluations' policies on any (a CUDA learner uses cuDNN whatever this
+/// says).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ConvKernels {
+    /// `native` where it was measured faster (f32 on an AVX2 + FMA CPU without AVX-512: the
+    /// whole update 1.08–1.15× faster there), else `libtorch`. Resolved on the machine that
+    /// runs, so a run resumed elsewhere picks again.
+    #[default]
+    Auto,
+    /// libtorch's convolutions (oneDNN on the CPU), through autograd.
+    Libtorch,
+    /// This crate's AVX2 kernels (`nets::native_conv`): f32 only.
+    Native,
+}
+
+impl ConvKernels {
+    /// `Auto` made concrete for this CPU and the (resolved) encoder `precision`; an explicit
+    /// `native` where it cannot run is an error naming why.
+    pub fn resolve(self, precision: Precision) -> Result<ConvKernels, KernelChoiceError> {
+        let f32 = precision != Precision::Bf16;
+        match self {
+            ConvKernels::Auto if f32 && cpu_has_avx2_fma() && !cpu_has_avx512f() => {
+                Ok(ConvKernels::Native)
+            }
+            ConvKernels::Auto => Ok(ConvKernels::Libtorch),
+            ConvKernels::Native if !f32 => Err(KernelChoiceError::NativeNeedsF32),
+            ConvKernels::Native if !cpu_has_avx2_fma() => Err(KernelChoiceError::NoAvx2Fma),
+            k => Ok(k),
+        }
+    }
+}
+
+/// Why `conv_kernels` cannot be what was asked for on this machine.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum KernelChoiceError {
+    /// The native kernels compute in f32 only.
+    #[error(
+        "conv_kernels = \"native\" computes in f32, and this run's encoder precision is bf16: \
+         set precision = \"f32\", or conv_kernels = \"libtorch\" (or auto)"
+    )]
+    NativeNeedsF32,
+    /// This CPU cannot run them.
+    #[error(
+        "this CPU lacks AVX2 and FMA, which the native convolutions need; set conv_kernels = \
+         \"auto\" or \"libtorch\" (on a resumed run: --set conv_kernels=auto)"
+    )]
+    NoAvx2Fma,
+}
+
+/// Whether this CPU has AVX2 and FMA (what the native convolutions need).
+pub fn cpu_has_avx2_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Whether this CPU has AVX-512F (where the native kernels have not been measured against
+/// oneDNN's AVX-512 ones).
+fn cpu_has_avx512f() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Whether this CPU computes bf16 natively (AVX512-BF16 or AMX-BF16): without it, libtorch
+/// emulates bf16 and it is slower than f32.
+pub fn cpu_has_native_bf16() -> bool {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .map(|info| {
+            info.lines()
+                .filter(|l| l.starts_with("flags"))
+                .take(1)
+                .any(|l| {
+                    l.split_whitespace()
+                        .any(|f| f == "avx512_bf16" || f == "amx_bf16")
+                })
+        })
+        .unwrap_or(false)
+}
 
 /// libtorch's lib directory, baked in by build.rs (also the binary's rpath).
 pub const LIBTORCH_LIB: &str = env!("D3RQ_LIBTORCH_LIB");
@@ -92,5 +229,32 @@ pub fn describe(device: Device) -> String {
         Device::Cpu => format!("cpu ({} threads)", tch::get_num_threads()),
         Device::Cuda(i) => format!("cuda:{i}"),
         other => format!("{other:?}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn conv_kernels_resolve_per_cpu_and_refuse_native_where_it_cannot_run() {
+        let native_here = cpu_has_avx2_fma() && !cpu_has_avx512f();
+        let auto = ConvKernels::Auto.resolve(Precision::F32).unwrap();
+        assert_eq!(auto == ConvKernels::Native, native_here);
+        // bf16 is libtorch's; an explicit native says what to change.
+        assert_eq!(
+            ConvKernels::Auto.resolve(Precision::Bf16),
+            Ok(ConvKernels::Libtorch)
+        );
+        let e = ConvKernels::Native.resolve(Precision::Bf16).unwrap_err();
+        let message = e.to_string();
+        assert!(
+            message.contains("precision") && message.contains("libtorch"),
+            "{message}"
+        );
+        assert_eq!(
+            ConvKernels::Libtorch.resolve(Precision::F32),
+            Ok(ConvKernels::Libtorch)
+        );
     }
 }

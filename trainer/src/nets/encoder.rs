@@ -6,7 +6,7 @@ use tch::{Kind, Tensor};
 
 use super::layers::{to_channels_last, Conv3x3};
 use super::native_conv::{self, ConvShape, NativeConvError};
-use crate::config::Precision;
+use crate::device::Precision;
 
 /// Conv channels.
 pub const CHANNELS: i64 = 32;

@@ -116,9 +116,9 @@ impl Session {
         config
             .conv_kernels
             .resolve(config.precision)
-            .map_err(|reason| ConfigError::Value {
+            .map_err(|e| ConfigError::Value {
                 key: "conv_kernels",
-                reason,
+                reason: e.to_string(),
             })?;
         let schedule = config.schedule()?;
         let spec = AgentSpec::from_config(&config, probe.obs_shape(), probe.action_dim());

@@ -138,14 +138,7 @@ pub enum Epilogue<'a> {
 
 /// Whether this CPU runs the native kernels.
 pub fn available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    crate::device::cpu_has_avx2_fma()
 }
 
 /// The f32 data of a contiguous CPU tensor.
