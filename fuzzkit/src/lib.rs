@@ -13,6 +13,7 @@
 //! * [`CappedAlloc`]: a global allocator for fuzz test binaries that refuses any single
 //!   allocation above a cap (so "a file declares a 10¹² element tensor" aborts the test
 //!   instead of the machine swapping) and reports the peak of live heap bytes;
+//! * [`scratch`]: the scratch directory a test works in, kept only when it fails;
 //! * [`cli`]: every value flag of a command, from its `--help`, given NaN, ±inf, 0, −1, 1e300,
 //!   u64::MAX and seeded numbers, must exit 0 or with a clear error (never a panic, an abort
 //!   or a hang).
@@ -27,6 +28,7 @@ mod alloc;
 mod campaign;
 pub mod cli;
 mod mutate;
+pub mod scratch;
 
 pub use alloc::CappedAlloc;
 pub use campaign::{Campaign, Findings, Outcome, Report};

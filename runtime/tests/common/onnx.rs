@@ -95,42 +95,12 @@ pub fn linear_policy(
     )
 }
 
-/// A scratch directory for one test, removed when the test passes; kept (and named on stderr)
-/// when it fails, for a look at what the run left.
-pub struct Scratch(PathBuf);
+pub use fuzzkit::scratch::Scratch;
 
-impl std::ops::Deref for Scratch {
-    type Target = Path;
-    fn deref(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl AsRef<Path> for Scratch {
-    fn as_ref(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        if std::thread::panicking() {
-            eprintln!("kept for inspection: {}", self.0.display());
-        } else {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
-}
-
-/// A fresh scratch directory, its own for each call: tests of one binary run in parallel
-/// threads of one process, so the process id alone would let one test remove another's files.
+/// A fresh scratch directory for one test (`fuzzkit::scratch`): removed when it passes, kept
+/// when it fails.
 pub fn scratch(test: &str) -> Scratch {
-    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let d = std::env::temp_dir().join(format!("d3rq-runtime-{test}-{}-{call}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    Scratch(d)
+    fuzzkit::scratch::scratch("runtime", test)
 }
 
 pub fn write(dir: &Path, name: &str, m: &pb::ModelProto) -> PathBuf {

@@ -40,42 +40,12 @@ pub fn actor() -> Command {
     Command::new(path)
 }
 
-/// A scratch directory for one test, removed when the test passes; kept (and named on stderr)
-/// when it fails, for a look at what the run left.
-pub struct Scratch(PathBuf);
+pub use fuzzkit::scratch::Scratch;
 
-impl std::ops::Deref for Scratch {
-    type Target = Path;
-    fn deref(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl AsRef<Path> for Scratch {
-    fn as_ref(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        if std::thread::panicking() {
-            eprintln!("kept for inspection: {}", self.0.display());
-        } else {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
-}
-
-/// A fresh scratch directory, its own for each call: tests of one binary run in parallel
-/// threads of one process, so the process id alone would let one test remove another's files.
+/// A fresh scratch directory for one test (`fuzzkit::scratch`): removed when it passes, kept
+/// when it fails.
 pub fn scratch(name: &str) -> Scratch {
-    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let dir = std::env::temp_dir().join(format!("d3rq-e2e-{name}-{}-{call}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    Scratch(dir)
+    fuzzkit::scratch::scratch("e2e", name)
 }
 
 /// Runs `cmd`, failing the test with its output if it fails.
