@@ -303,7 +303,7 @@ impl Env {
         self.step_count
     }
 
-    /// The task's generator (its state is part of a checkpoint).
+    /// The task's generator (dm_control's `task.random`: initial states, targets).
     pub fn rng_mut(&mut self) -> &mut RandomState {
         &mut self.rng
     }

@@ -2,13 +2,17 @@
 //! DeepMind Control Suite tasks. The algorithm is specified in `../shared/D3RQ.md`; where it is
 //! silent, DrQ-v2 (facebookresearch/drqv2) is the reference.
 //!
-//! Rooms: [`config`] (layered TOML), [`obs_shape`] (what one observation is), [`nets`] (encoder, actor, critic), [`distributional`]
-//! (support, C51 projection, losses), [`agent`] (update step), [`optim`] (Adam with visible
-//! state), [`augment`] (random shift), [`replay`] (frame store, sampling, prefetch thread),
-//! [`schedule`] (σ schedules), [`rng`] (serialisable RNG), [`device`] (CPU/CUDA, threads),
+//! Rooms: [`config`] (layered TOML), [`obs_shape`] (what one observation is), [`env`] (the
+//! environments a run acts in, actor processes' env workers), [`nets`] (encoder, actor, critic),
+//! [`distributional`] (support, C51 projection, losses), [`agent`] (update step), [`optim`] (Adam
+//! with visible state), [`augment`] (random shift), [`replay`] (frame store, sampling, prefetch
+//! thread), [`memory`] (the process allocator, tuned for the update), [`schedule`] (σ schedules),
+//! [`rng`] (serialisable RNG), [`device`] (CPU/CUDA, threads), [`train`] (the training loops, run
+//! logs, evaluations), [`run_dir`] (a run's directory), [`checkpoint`] and [`container`] (the
+//! checkpoint and saved-replay file format), [`csv_log`] and [`plot`] (CSV logs, PNG curves),
 //! [`export`] (ONNX export of the policy), [`compare`] (curves of several runs and a published
-//! reference), [`broker`] (remote actors through Redis), [`fsio`] and [`temp_file`] (atomic writes, temporaries
-//! that never outlive their use), [`run_lock`] (one trainer per run directory).
+//! reference), [`broker`] (remote actors through Redis), [`fsio`] and [`temp_file`] (atomic writes,
+//! temporaries that never outlive their use), [`run_lock`] (one trainer per run directory).
 
 #![warn(missing_docs)]
 

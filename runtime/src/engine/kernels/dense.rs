@@ -486,7 +486,8 @@ mod avx512_bf16 {
 
 #[cfg(target_arch = "x86_64")]
 mod avx2_bf16 {
-    //! The AVX-512 bf16 kernel with 8-float vectors: per block of 32 inputs two 32-byte
+    //! The `avx512_bf16` kernel's scheme on AVX2 (8-float vectors; no bf16 instructions):
+    //! per block of 32 inputs two 32-byte
     //! loads per row; the first widens to inputs 0..8 (shift) and 16..24 (mask), the second
     //! to 8..16 and 24..32. Four rows, two accumulators each.
     use super::PackedDense;
