@@ -8,7 +8,7 @@
 //! cannot compile it; a policy holding it would fall back), or fails (a wrong answer or a
 //! panic: a bug). Cases whose input or output is not one float32 (or uint8) tensor are not
 //! applicable to a policy runtime and are counted apart. The table goes to stderr and to
-//! `target/onnx-conformance.md`; `runtime/README.md` holds a copy.
+//! `target/onnx-conformance.md`; `docs/experiments/onnx-conformance.md` holds a copy.
 //!
 //! Run: `cargo test --release -p runtime --lib conformance -- --nocapture`.
 
