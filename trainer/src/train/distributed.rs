@@ -112,6 +112,7 @@ fn actor_loop(
                 seconds: started.elapsed().as_secs_f64(),
                 actor: format!("local-{}", setup.index),
                 rng: Some((setup.index, actor.rng().clone())),
+                taken_at: 0, // the learner's count when it takes the episode in
             };
             if tx.send(ActorMessage::Episode(report)).is_err() {
                 break; // the learner is gone
@@ -304,7 +305,7 @@ impl EpisodeSource for Remote {
         for r in self.broker.poll()? {
             s.replay().write()?.add_episode(&r.episode)?;
             let length = r.episode.len() as u64;
-            steps.fetch_add(length, Ordering::Relaxed);
+            let taken_at = steps.fetch_add(length, Ordering::Relaxed) + length;
             self.episodes += 1;
             arrived.push(Arrival {
                 episode_return: r.info.episode_return,
@@ -312,6 +313,7 @@ impl EpisodeSource for Remote {
                 seconds: r.info.seconds,
                 actor: format!("remote-{}", r.info.actor),
                 rng: None,
+                taken_at,
             });
         }
         self.ingest_seconds += started.elapsed().as_secs_f64();

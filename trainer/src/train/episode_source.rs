@@ -24,6 +24,8 @@ pub struct Arrival {
     pub actor: String,
     /// A local actor's random stream after it (checkpointed so a resumed actor goes on).
     pub rng: Option<(usize, Rng)>,
+    /// The run's step count when it was taken in (its train.csv row's step; set by the source).
+    pub taken_at: u64,
 }
 
 /// A source of episodes for the learner (see the module docs).
@@ -58,11 +60,14 @@ impl LocalEpisodes {
 }
 
 impl EpisodeSource for LocalEpisodes {
-    fn take(&mut self, _: &mut Session, _: &AtomicU64) -> Result<Vec<Arrival>, TrainError> {
+    fn take(&mut self, _: &mut Session, steps: &AtomicU64) -> Result<Vec<Arrival>, TrainError> {
         let mut arrived = Vec::new();
         while let Ok(message) = self.rx.try_recv() {
             match message {
-                ActorMessage::Episode(a) => arrived.push(a),
+                ActorMessage::Episode(a) => arrived.push(Arrival {
+                    taken_at: steps.load(Ordering::Relaxed),
+                    ..a
+                }),
                 ActorMessage::Failed(actor, message) => {
                     return Err(TrainError::Actor { actor, message })
                 }
@@ -76,19 +81,15 @@ impl EpisodeSource for LocalEpisodes {
     }
 }
 
-/// Takes what `source` has and logs each episode (train.csv, the actors' random streams); the
-/// run's step count is `steps`' then.
+/// Takes what `source` has and logs each episode (train.csv, the actors' random streams), each
+/// at the step count it was taken in at.
 pub fn take_episodes(
     s: &mut Session,
     source: &mut dyn EpisodeSource,
     steps: &AtomicU64,
 ) -> Result<(), TrainError> {
-    let arrived = source.take(s, steps)?;
-    if arrived.is_empty() {
-        return Ok(());
-    }
-    s.set_steps(steps.load(Ordering::Relaxed));
-    for a in arrived {
+    for a in source.take(s, steps)? {
+        s.set_steps(a.taken_at);
         if let Some((actor, rng)) = a.rng {
             s.set_actor_rng(actor, rng);
         }
