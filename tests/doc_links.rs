@@ -386,8 +386,8 @@ fn anchors_follow_github() {
         "remote-actors-through-redis---broker"
     );
     assert_eq!(
-        slug("Where the update's time goes (`trainer profile-update`)"),
-        "where-the-updates-time-goes-trainer-profile-update"
+        slug("Where the update's time goes (`trainer-lab profile-update`)"),
+        "where-the-updates-time-goes-trainer-lab-profile-update"
     );
     assert_eq!(slug("Speed, beside dm_control"), "speed-beside-dm_control");
     assert_eq!(

@@ -2,15 +2,16 @@
 # Remote actors through Redis against in-process actors on this machine (not CI): the same
 # state run (cartpole_balance, 2 actors, DrQ-v2's update-to-data ratio) once with `--actors 2`
 # and once with `--actors 0 --broker URL` plus two `actor` processes, then
-# `trainer bench-broker` (bytes per step on the wire, zstd ratio, episodes/s through the broker,
+# `trainer-lab bench-broker` (bytes per step on the wire, zstd ratio, episodes/s through the broker,
 # the learner's ingest cost) for pixel and state episodes. Starts its own redis-server on a free
 # loopback port (no persistence) and removes it at the end. Run it with nothing else running.
 #
-# Environment: TRAINER (target/release/trainer), ACTOR (target/release/actor), FRAMES (20000),
+# Environment: TRAINER (target/release/trainer), TRAINER_LAB (target/release/trainer-lab), ACTOR (target/release/actor), FRAMES (20000),
 # WORK (a temporary directory).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 trainer=${TRAINER:-target/release/trainer}
+lab=${TRAINER_LAB:-target/release/trainer-lab}
 actor=${ACTOR:-target/release/actor}
 frames=${FRAMES:-20000}
 work=${WORK:-$(mktemp -d /tmp/d3rq-broker-bench.XXXXXX)}
@@ -51,5 +52,5 @@ printf "| in-process actors (\`--actors 2\`) | %.1f | %s |\n" "$local_wall" "$(r
 printf "| remote actors (\`--actors 0 --broker\`, 2 \`actor\`) | %.1f | %s |\n" "$remote_wall" "$(rate "$remote_dir")"
 grep '^broker: ' "$work/remote.log" || true
 echo
-"$trainer" bench-broker --broker "$url"
+"$lab" bench-broker --broker "$url"
 rm -rf "$work"

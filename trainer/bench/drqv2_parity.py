@@ -1,4 +1,4 @@
-"""Bench-only: replays the updates of a `trainer parity-bundle` through DrQ-v2's own published
+"""Bench-only: replays the updates of a `trainer-lab parity-bundle` through DrQ-v2's own published
 update (`DrQV2Agent.update`, imported from ../shared/peers/drqv2, not a copy) and says how far
 our learner is from it.
 

@@ -18,9 +18,9 @@ LIBTORCH=${LIBTORCH:-$(./scripts/setup | sed -n 's/^LIBTORCH=//p')}
 export LIBTORCH
 python=$(trainer/bench/setup_torch_venv.sh | tail -1)
 cargo build --release -p trainer
-trainer=${CARGO_TARGET_DIR:-target}/release/trainer
+lab=${CARGO_TARGET_DIR:-target}/release/trainer-lab
 mkdir -p "$out"
-"$trainer" parity-bundle --task "${TASK:-cartpole_swingup}" --updates "${UPDATES:-5}" \
+"$lab" parity-bundle --task "${TASK:-cartpole_swingup}" --updates "${UPDATES:-5}" \
   --batch "${BATCH:-256}" --threads "$threads" ${VARIANT:+--variant "$VARIANT"} \
   --out "$out/parity_bundle.npz"
 "$python" trainer/bench/drqv2_parity.py "$out/parity_bundle.npz" --threads "$threads" \

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Bench-only (not CI): DrQ-v2's own update (its published code, ../shared/peers/drqv2, through
-# drqv2_update.py) beside ours (`trainer profile-update`, the default variant for this CPU), on
+# drqv2_update.py) beside ours (`trainer-lab profile-update`, the default variant for this CPU), on
 # the same machine in one run, alternating, each with glibc's allocator defaults and with the
 # freed-memory settings `trainer` applies at start (for PyTorch through glibc's environment
 # tunables, which set the same two thresholds). Prints one line per measurement, then the table.
@@ -15,9 +15,9 @@ LIBTORCH=${LIBTORCH:-$(./scripts/setup | sed -n 's/^LIBTORCH=//p')}
 export LIBTORCH
 python=$(trainer/bench/setup_torch_venv.sh | tail -1)
 cargo build --release -p trainer
-trainer=${CARGO_TARGET_DIR:-target}/release/trainer
+lab=${CARGO_TARGET_DIR:-target}/release/trainer-lab
 keep=(env MALLOC_MMAP_THRESHOLD_=1073741824 MALLOC_TRIM_THRESHOLD_=2147483647)
-ours() { "$trainer" profile-update --threads "$threads" | sed -n 's/^| whole update | \([0-9.]*\) .*/\1/p'; }
+ours() { "$lab" profile-update --threads "$threads" | sed -n 's/^| whole update | \([0-9.]*\) .*/\1/p'; }
 # peer [env VAR=VALUE...]: the peer's median, its process started with that environment.
 peer() { "$@" "$python" trainer/bench/drqv2_update.py --threads "$threads" --autocast "$autocast" |
   sed -n 's/.*"median_ms": \([0-9.]*\).*/\1/p'; }

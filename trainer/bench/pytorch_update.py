@@ -1,5 +1,5 @@
 """Bench-only: the D3rQ update of trainer/src/agent/mod.rs written in PyTorch 2.11, timed the same
-way (one update per iteration, critic loss read back each time). Run by `trainer bench-update
+way (one update per iteration, critic loss read back each time). Run by `trainer-lab bench-update
 --pytorch PYTHON`, which prints both in one table; not part of the product or of `cargo test`.
 
 Formulation identical to the Rust agent: DrQ-v2 networks with both critic heads as batched

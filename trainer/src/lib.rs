@@ -12,7 +12,8 @@
 //! checkpoint and saved-replay file format), [`csv_log`] and [`plot`] (CSV logs, PNG curves),
 //! [`export`] (ONNX export of the policy), [`compare`] (curves of several runs and a published
 //! reference), [`broker`] (remote actors through Redis), [`fsio`] and [`temp_file`] (atomic writes,
-//! temporaries that never outlive their use), [`run_lock`] (one trainer per run directory).
+//! temporaries that never outlive their use), [`run_lock`] (one trainer per run directory),
+//! [`binaries`] (what the `trainer` and `trainer-lab` binaries share).
 
 #![warn(missing_docs)]
 
@@ -20,6 +21,7 @@
 pub use acting::{obs_shape, rng, schedule};
 pub mod agent;
 pub mod augment;
+pub mod binaries;
 pub mod broker;
 pub mod checkpoint;
 pub mod compare;

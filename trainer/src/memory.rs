@@ -4,7 +4,7 @@
 //! their gradients at batch 256). glibc serves every allocation above its mmap threshold (at
 //! most 32 MB by default) with a fresh `mmap` and returns it with `munmap`, and trims the heap
 //! top when more than 128 KB is free, so every update touches ~1 GB of new pages: millions of
-//! page faults, each zeroing a page in the kernel. Measured by `trainer profile-update` on a
+//! page faults, each zeroing a page in the kernel. Measured by `trainer-lab profile-update` on a
 //! 2-core VM: 3.4 M minor faults in a 37 s profile and the whole update 1.9× slower than with
 //! the memory kept (trainer/README, "Where the update's time goes"). PyTorch's CPU tuning guides
 //! make the same point with jemalloc or tcmalloc; glibc does it with two settings.

@@ -1,4 +1,4 @@
-//! Every flag of every `trainer` subcommand that takes a value, and every number of the
+//! Every flag of every `trainer` and `trainer-lab` subcommand that takes a value, and every number of the
 //! configuration (`--set KEY=VALUE`, keys read from `trainer config`), given NaN, ±inf, 0, −1,
 //! 1e300, u64::MAX, i64::MIN and seeded huge or tiny numbers, exits 0 or with a clear error:
 //! never a panic, an abort or a hang (`fuzzkit::cli`; flags read from each subcommand's
@@ -45,6 +45,7 @@ fn no_value_of_any_flag_or_setting_panics_aborts_or_hangs() {
         .unwrap_or(20261220);
     let dir = common::scratch("cli-properties");
     let bin = PathBuf::from(env!("CARGO_BIN_EXE_trainer"));
+    let lab = PathBuf::from(env!("CARGO_BIN_EXE_trainer-lab"));
     let redis = RedisServer::start("cli-properties", None);
     // A finished run for export and compare to read.
     let runs = dir.join("fixture");
@@ -56,8 +57,8 @@ fn no_value_of_any_flag_or_setting_panics_aborts_or_hangs() {
     let run = common::only_run(&runs, "cartpole_balance").expect("the fixture run");
     let run = run.display().to_string();
     let case_runs = dir.join("runs");
-    let target = |sub: &str, base: Vec<String>, skip: &[(&str, &str)]| CliTarget {
-        bin: bin.clone(),
+    let target_of = |bin: &Path, sub: &str, base: Vec<String>, skip: &[(&str, &str)]| CliTarget {
+        bin: bin.to_path_buf(),
         subcommand: s(&[sub]),
         base,
         skip: skip
@@ -71,6 +72,10 @@ fn no_value_of_any_flag_or_setting_panics_aborts_or_hangs() {
         ],
         cwd: Some(dir.to_path_buf()),
     };
+    let target =
+        |sub: &str, base: Vec<String>, skip: &[(&str, &str)]| target_of(&bin, sub, base, skip);
+    let lab_target =
+        |sub: &str, base: Vec<String>, skip: &[(&str, &str)]| target_of(&lab, sub, base, skip);
     let path_flag = ("--runs-dir", "a path: every number is a valid folder name");
     // A path where every number is a valid file name: each case would run the whole command.
     let out_file = |flag: &'static str| (flag, "an output path: every number is a valid file name");
@@ -95,7 +100,7 @@ fn no_value_of_any_flag_or_setting_panics_aborts_or_hangs() {
             &[],
         ),
         target("compare", s(&[&run, "--out", "c.png"]), &[]),
-        target(
+        lab_target(
             "bench-update",
             s(&[
                 "--obs",
@@ -115,12 +120,12 @@ fn no_value_of_any_flag_or_setting_panics_aborts_or_hangs() {
             ]),
             &[("--pytorch", "a path to a Python; bench-update runs it")],
         ),
-        target(
+        lab_target(
             "bench-acting",
             s(&["--obs", "state", "--rounds", "1", "--steps", "1"]),
             &[],
         ),
-        target(
+        lab_target(
             "bench-broker",
             s(&[
                 "--broker",
@@ -134,7 +139,7 @@ fn no_value_of_any_flag_or_setting_panics_aborts_or_hangs() {
             ]),
             &[],
         ),
-        target(
+        lab_target(
             "profile-update",
             s(&[
                 "--batch",
@@ -148,7 +153,7 @@ fn no_value_of_any_flag_or_setting_panics_aborts_or_hangs() {
             ]),
             &[out_file("--csv")],
         ),
-        target(
+        lab_target(
             "precision-check",
             s(&[
                 "--episodes",
@@ -164,7 +169,7 @@ fn no_value_of_any_flag_or_setting_panics_aborts_or_hangs() {
             ]),
             &[out_file("--csv")],
         ),
-        target(
+        lab_target(
             "parity-bundle",
             s(&[
                 "--episodes",

@@ -1,4 +1,4 @@
-//! `trainer parity-bundle` records what DrQ-v2's own update is then fed
+//! `trainer-lab parity-bundle` records what DrQ-v2's own update is then fed
 //! (`trainer/bench/drqv2_parity.py`). Replayed here through our own learner, the bundle must give
 //! back our run bit for bit: the same initial weights from the seed, the same augmented batch
 //! from the unshifted observations and the recorded shifts, the same losses and weights. A
@@ -11,7 +11,7 @@ use std::collections::HashMap;
 
 use tch::{Device, Tensor};
 
-use common::{run_ok, scratch, trainer};
+use common::{lab, run_ok, scratch};
 use trainer::agent::{Agent, AgentSpec, Batch};
 use trainer::augment::{shift_into, Shift};
 use trainer::config::{Config, ConvKernels, Precision, UserLayers};
@@ -94,7 +94,7 @@ fn the_bundle_replays_to_our_own_updates_bit_for_bit() {
     let dir = scratch("parity-bundle");
     let path = dir.join("bundle.npz");
     run_ok(
-        trainer()
+        lab()
             .args([
                 "parity-bundle",
                 "--episodes",

@@ -1,4 +1,4 @@
-//! `trainer precision-check` end to end on a tiny replay, CSV and PNG written: a variant compared
+//! `trainer-lab precision-check` end to end on a tiny replay, CSV and PNG written: a variant compared
 //! with itself is bit-identical update for update (so the comparison measures the precision and
 //! nothing else), and bf16 against f32 is not (the variant really is applied).
 
@@ -6,7 +6,7 @@ mod common;
 
 use std::path::PathBuf;
 
-use common::{column, read_csv, trainer};
+use common::{column, lab, read_csv};
 
 /// Header and rows of the check's CSV.
 type Table = (Vec<String>, Vec<Vec<String>>);
@@ -14,7 +14,7 @@ type Table = (Vec<String>, Vec<Vec<String>>);
 fn check(reference: &str, candidate: &str, name: &str) -> Table {
     let csv: PathBuf =
         std::env::temp_dir().join(format!("d3rq-precision-{}-{name}.csv", std::process::id()));
-    let out = trainer()
+    let out = lab()
         .args(["precision-check", "--episodes", "1", "--updates", "4"])
         .args(["--every", "2", "--batch", "16", "--threads", "1"])
         .args(["--reference", reference, "--candidate", candidate])

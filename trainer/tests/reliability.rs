@@ -379,3 +379,17 @@ fn trainer_actor_says_where_the_actor_went() {
         "{e}"
     );
 }
+
+#[test]
+fn a_research_command_says_it_is_trainer_labs_and_a_typo_is_refused() {
+    let e = fails(&["bench-update", "--obs", "state"]);
+    assert!(
+        e.contains("`trainer-lab bench-update --obs state`") && e.contains("target/release"),
+        "{e}"
+    );
+    let e = fails(&["trian", "--task", "cartpole_balance"]);
+    assert!(
+        e.contains("unrecognized subcommand 'trian'") && e.contains("train, export"),
+        "{e}"
+    );
+}

@@ -1,6 +1,6 @@
 //! The arithmetic of one update, counted from the networks' shapes and the passes
 //! [`super::Agent::update_marked`] makes (2 floating-point operations per multiply-add): the
-//! yardstick `trainer profile-update` holds the update's time against, as a share of the same
+//! yardstick `trainer-lab profile-update` holds the update's time against, as a share of the same
 //! run's matmul peaks. Elementwise work (ReLUs, LayerNorms, casts, Adam, the C51 projection) is
 //! left out: it is memory traffic, not FLOPs, and under 1 % of them.
 

@@ -1,10 +1,10 @@
 //! Ctrl-C, SIGTERM and SIGHUP end `trainer train` at its next step with a checkpoint of where
-//! it is ([`trainer::train::StopRequest`]); a second one quits at once, losing only what came
+//! it is ([`crate::train::StopRequest`]); a second one quits at once, losing only what came
 //! after the last checkpoint (as SIGKILL would).
 //!
 //! Commands without a run to keep (`export`, `compare`, `actor`) end at the first signal
 //! instead ([`quit_on_signal`]). Either way the temporary files being written are removed
-//! before the process ends ([`trainer::temp_file`]): `_exit` runs no destructor.
+//! before the process ends ([`crate::temp_file`]): `_exit` runs no destructor.
 //!
 //! A signal this process inherited as ignored stays ignored: `nohup` ignores SIGHUP and a
 //! script's background job (`trainer train … &`) SIGINT, and taking them over would stop runs
@@ -12,12 +12,22 @@
 
 use std::sync::atomic::{AtomicI32, Ordering};
 
-use anyhow::{Context, Result};
 use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
 use signal_hook::iterator::Signals;
 
-use trainer::temp_file;
-use trainer::train::StopRequest;
+use crate::temp_file;
+use crate::train::StopRequest;
+
+/// Why the signals cannot be watched.
+#[derive(Debug, thiserror::Error)]
+pub enum SignalError {
+    /// The handlers could not be installed.
+    #[error("cannot watch for Ctrl-C and SIGTERM: {0}")]
+    Watch(std::io::Error),
+    /// The thread that waits for them could not start.
+    #[error("cannot start the thread that watches for Ctrl-C: {0}")]
+    Thread(std::io::Error),
+}
 
 /// The signals that stop a run.
 const STOP_SIGNALS: [i32; 3] = [SIGINT, SIGTERM, SIGHUP];
@@ -27,12 +37,12 @@ static RECEIVED: AtomicI32 = AtomicI32::new(0);
 
 /// Starts a thread that turns the first stop signal into `stop.request()` and a second one
 /// into an exit.
-pub fn install(stop: &StopRequest) -> Result<()> {
+pub fn install(stop: &StopRequest) -> Result<(), SignalError> {
     let watched: Vec<i32> = STOP_SIGNALS
         .into_iter()
         .filter(|&s| !inherited_as_ignored(s))
         .collect();
-    let mut signals = Signals::new(&watched).context("cannot watch for Ctrl-C and SIGTERM")?;
+    let mut signals = Signals::new(&watched).map_err(SignalError::Watch)?;
     let stop = stop.clone();
     std::thread::Builder::new()
         .name("stop-signals".into())
@@ -59,18 +69,18 @@ pub fn install(stop: &StopRequest) -> Result<()> {
                 }
             }
         })
-        .context("cannot start the thread that watches for Ctrl-C")?;
+        .map_err(SignalError::Thread)?;
     Ok(())
 }
 
 /// Starts a thread that ends the process at the first stop signal, saying `what` stopped,
 /// after removing the temporary files being written (for commands with nothing to save).
-pub fn quit_on_signal(what: &'static str) -> Result<()> {
+pub fn quit_on_signal(what: &'static str) -> Result<(), SignalError> {
     let watched: Vec<i32> = STOP_SIGNALS
         .into_iter()
         .filter(|&s| !inherited_as_ignored(s))
         .collect();
-    let mut signals = Signals::new(&watched).context("cannot watch for Ctrl-C and SIGTERM")?;
+    let mut signals = Signals::new(&watched).map_err(SignalError::Watch)?;
     std::thread::Builder::new()
         .name("stop-signals".into())
         .spawn(move || {
@@ -87,7 +97,7 @@ pub fn quit_on_signal(what: &'static str) -> Result<()> {
                 unsafe { libc::_exit(128 + signal) };
             }
         })
-        .context("cannot start the thread that watches for Ctrl-C")?;
+        .map_err(SignalError::Thread)?;
     Ok(())
 }
 

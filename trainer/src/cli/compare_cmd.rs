@@ -51,7 +51,7 @@ pub fn run(args: CompareArgs) -> Result<()> {
         );
     }
     // A signal ends it at once; the plot or table being written goes with it.
-    super::stop_signals::quit_on_signal("compare")?;
+    trainer::binaries::stop_signals::quit_on_signal("compare")?;
     let mut curves = Vec::with_capacity(args.runs.len());
     for dir in &args.runs {
         curves.push(load_run(dir)?);

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use super::stop_signals;
+use trainer::binaries::stop_signals;
 use trainer::export::{export_policy_with, load_source, ExportOptions, MAX_CHECK_OBSERVATIONS};
 use trainer::fsio::{file_in_the_way, not_a_directory};
 

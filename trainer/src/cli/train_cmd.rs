@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 
 use super::config_args::ConfigArgs;
-use super::stop_signals;
+use trainer::binaries::stop_signals;
 use trainer::config::Config;
 use trainer::train::{run_config, train, StopRequest, TrainError, TrainOptions};
 

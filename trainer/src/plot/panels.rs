@@ -1,5 +1,5 @@
 //! A grid of small line charts (two per row) sharing the x label, each with named series: what
-//! `trainer precision-check` draws (one panel per measure, candidate against other batches).
+//! `trainer-lab precision-check` draws (one panel per measure, candidate against other batches).
 
 use std::path::Path;
 

@@ -1,7 +1,7 @@
 //! Turning the policy's mean into the action taken while training (D3RQ.md, "Exploration"):
 //! uniform random during the seed steps, then a = clamp(μ + σ ε, −1, 1) without noise clip.
 //! [`act_and_record`] is the libtorch acting path that actor threads took before they acted on
-//! the runtime (`acting::Actor`); `trainer bench-acting` keeps it as its baseline.
+//! the runtime (`acting::Actor`); `trainer-lab bench-acting` keeps it as its baseline.
 
 use crate::agent::Policy;
 use crate::env::AgentEnv;

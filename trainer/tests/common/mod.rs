@@ -12,6 +12,12 @@ pub fn trainer() -> Command {
     Command::new(env!("CARGO_BIN_EXE_trainer"))
 }
 
+/// The research binary (`trainer-lab`) cargo built for these tests.
+#[allow(dead_code)] // used by the tests of the research commands only
+pub fn lab() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_trainer-lab"))
+}
+
 /// A pixel agent small enough for CI: tiny batch and networks, a small replay.
 #[allow(dead_code)] // not every test binary trains pixels
 pub const TINY_PIXEL_AGENT: &[&str] = &[

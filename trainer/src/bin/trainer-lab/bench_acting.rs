@@ -1,4 +1,4 @@
-//! `trainer bench-acting`: what one actor step costs on each acting path, on one core, in one
+//! `trainer-lab bench-acting`: what one actor step costs on each acting path, on one core, in one
 //! run: the policy's forward alone (batch 1: libtorch on the learner's policy, and the runtime's
 //! native engine on the exported ONNX of the same weights), and a whole exploring step with the
 //! environment (physics, and for pixels rendering and frame stacking) — the actor's frames/s
@@ -28,10 +28,10 @@ pub struct BenchActingArgs {
     #[arg(long, default_value = "state,pixels")]
     obs: String,
     /// Rounds; each times `--steps` steps of each path.
-    #[arg(long, default_value_t = 5, value_parser = super::bounded::count(1, 10_000))]
+    #[arg(long, default_value_t = 5, value_parser = trainer::binaries::bounded::count(1, 10_000))]
     rounds: usize,
     /// Steps per path per round.
-    #[arg(long, default_value_t = 200, value_parser = super::bounded::count(1, 1_000_000))]
+    #[arg(long, default_value_t = 200, value_parser = trainer::binaries::bounded::count(1, 1_000_000))]
     steps: usize,
 }
 

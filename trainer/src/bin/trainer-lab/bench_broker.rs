@@ -1,4 +1,4 @@
-//! `trainer bench-broker --broker URL`: what remote actors cost on the wire and at the learner.
+//! `trainer-lab bench-broker --broker URL`: what remote actors cost on the wire and at the learner.
 //! It records real episodes of a task (rendered frames for pixels, random actions), then times
 //! encoding (zstd) and decoding, and pushes them through the broker as actors do (one XADD +
 //! counter per episode) while a learner takes them in (XREAD, decode, checks, replay insert):
@@ -38,10 +38,10 @@ pub struct BenchBrokerArgs {
     #[arg(long, default_value = "pixels,state")]
     obs: String,
     /// Distinct episodes recorded per mode (each is sent `--repeat` times).
-    #[arg(long, default_value_t = 4, value_parser = super::bounded::count(1, 10_000))]
+    #[arg(long, default_value_t = 4, value_parser = trainer::binaries::bounded::count(1, 10_000))]
     episodes: usize,
     /// Sends of each recorded episode through the broker.
-    #[arg(long, default_value_t = 10, value_parser = super::bounded::count(1, 1_000_000))]
+    #[arg(long, default_value_t = 10, value_parser = trainer::binaries::bounded::count(1, 1_000_000))]
     repeat: usize,
 }
 

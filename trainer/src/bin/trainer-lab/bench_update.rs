@@ -1,4 +1,4 @@
-//! `trainer bench-update`: times one full D3rQ update (critic + encoder step, actor step, EMA)
+//! `trainer-lab bench-update`: times one full D3rQ update (critic + encoder step, actor step, EMA)
 //! on a fixed batch for each compute variant, and the sampler thread's batch preparation.
 //! With `--pytorch PYTHON` it also drives trainer/bench/pytorch_update.py (the same update in
 //! PyTorch) as a child process, alternating rounds — Rust then PyTorch for each variant — so
@@ -26,16 +26,16 @@ use trainer::rng::Rng;
 #[derive(Debug, Args)]
 pub struct BenchArgs {
     /// Batch size.
-    #[arg(long, default_value_t = 256, value_parser = super::bounded::count(1, 65_536))]
+    #[arg(long, default_value_t = 256, value_parser = trainer::binaries::bounded::count(1, 65_536))]
     batch: usize,
     /// Rounds; each round times `--per-round` updates of every variant (Rust, then PyTorch).
-    #[arg(long, default_value_t = 4, value_parser = super::bounded::count(1, 10_000))]
+    #[arg(long, default_value_t = 4, value_parser = trainer::binaries::bounded::count(1, 10_000))]
     rounds: usize,
     /// Timed updates per variant per round.
-    #[arg(long, default_value_t = 3, value_parser = super::bounded::count(1, 10_000))]
+    #[arg(long, default_value_t = 3, value_parser = trainer::binaries::bounded::count(1, 10_000))]
     per_round: usize,
     /// Untimed updates per variant before the first round.
-    #[arg(long, default_value_t = 2, value_parser = super::bounded::count(0, 10_000))]
+    #[arg(long, default_value_t = 2, value_parser = trainer::binaries::bounded::count(0, 10_000))]
     warmup: usize,
     /// Observation mode.
     #[arg(long, default_value = "pixels", value_parser = ["pixels", "state"])]
@@ -47,7 +47,7 @@ pub struct BenchArgs {
     #[arg(long, default_value = "auto", value_parser = ["cpu", "cuda", "auto"])]
     device: String,
     /// libtorch intra-op threads (0: libtorch's default); PyTorch gets the same number.
-    #[arg(long, default_value_t = 0, value_parser = super::bounded::threads())]
+    #[arg(long, default_value_t = 0, value_parser = trainer::binaries::bounded::threads())]
     threads: usize,
     /// Comma-separated variants: encoder f32, bf16, f32-cl, bf16-cl (libtorch's convolutions;
     /// cl = channels-last), f32-native (this crate's AVX2 kernels), each optionally with

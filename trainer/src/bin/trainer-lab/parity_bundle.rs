@@ -1,4 +1,4 @@
-//! `trainer parity-bundle`: a few updates of our DrQ-v2 (`--critic scalar`) learner on real pixel
+//! `trainer-lab parity-bundle`: a few updates of our DrQ-v2 (`--critic scalar`) learner on real pixel
 //! batches, written with everything needed to replay them through DrQ-v2's own published update
 //! (`trainer/bench/drqv2_parity.py`): the initial weights, each batch before augmentation, the
 //! shifts and noise our update used, the exploration std, our losses, and the weights after the
@@ -33,13 +33,13 @@ pub struct ParityBundleArgs {
     #[arg(long, default_value = "cartpole_swingup")]
     task: String,
     /// Episodes collected into the replay.
-    #[arg(long, default_value_t = 2, value_parser = super::bounded::count(1, 1_000))]
+    #[arg(long, default_value_t = 2, value_parser = trainer::binaries::bounded::count(1, 1_000))]
     episodes: usize,
     /// Updates to record.
-    #[arg(long, default_value_t = 5, value_parser = super::bounded::count(1, 10_000))]
+    #[arg(long, default_value_t = 5, value_parser = trainer::binaries::bounded::count(1, 10_000))]
     updates: usize,
     /// Batch size.
-    #[arg(long, default_value_t = 256, value_parser = super::bounded::count(1, 4_096))]
+    #[arg(long, default_value_t = 256, value_parser = trainer::binaries::bounded::count(1, 4_096))]
     batch: usize,
     /// Compute variant (as bench-update names them); default: what `train` uses on this CPU.
     #[arg(long)]
@@ -48,7 +48,7 @@ pub struct ParityBundleArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// libtorch intra-op threads (0: libtorch's default).
-    #[arg(long, default_value_t = 0, value_parser = super::bounded::threads())]
+    #[arg(long, default_value_t = 0, value_parser = trainer::binaries::bounded::threads())]
     threads: usize,
     /// Where the bundle is written (a few hundred MB: 32 MB of pixels per update at batch 256).
     #[arg(long, default_value = "parity_bundle.npz")]
@@ -121,7 +121,7 @@ fn scalar(v: f64) -> Tensor {
 /// Runs the updates and writes the bundle.
 pub fn run(args: ParityBundleArgs) -> Result<()> {
     // A signal ends it at once; the file being written goes with it.
-    super::stop_signals::quit_on_signal("parity-bundle")?;
+    trainer::binaries::stop_signals::quit_on_signal("parity-bundle")?;
     ensure!(
         args.updates > 0 && args.batch > 0,
         "--updates and --batch must be positive"

@@ -1,4 +1,4 @@
-//! `trainer precision-check`: does a faster compute variant (by default the bf16 channels-last
+//! `trainer-lab precision-check`: does a faster compute variant (by default the bf16 channels-last
 //! encoder) learn as the f32 reference does?
 //!
 //! Three learners start from the same initial weights on the same replay of real pixel
@@ -40,16 +40,16 @@ pub struct PrecisionArgs {
     #[arg(long, default_value = "cartpole_swingup")]
     task: String,
     /// Episodes of uniformly random actions collected into the replay.
-    #[arg(long, default_value_t = 8, value_parser = super::bounded::count(1, 10_000))]
+    #[arg(long, default_value_t = 8, value_parser = trainer::binaries::bounded::count(1, 10_000))]
     episodes: usize,
     /// Updates of each learner.
-    #[arg(long, default_value_t = 400, value_parser = super::bounded::count(1, 1_000_000))]
+    #[arg(long, default_value_t = 400, value_parser = trainer::binaries::bounded::count(1, 1_000_000))]
     updates: usize,
     /// Compare the learners every this many updates.
-    #[arg(long, default_value_t = 25, value_parser = super::bounded::count(1, 1_000_000))]
+    #[arg(long, default_value_t = 25, value_parser = trainer::binaries::bounded::count(1, 1_000_000))]
     every: usize,
     /// Batch size.
-    #[arg(long, default_value_t = 256, value_parser = super::bounded::count(1, 65_536))]
+    #[arg(long, default_value_t = 256, value_parser = trainer::binaries::bounded::count(1, 65_536))]
     batch: usize,
     /// Reference variant (as bench-update names them: f32, bf16, f32-cl, bf16-cl, f32-native, +mlp16).
     #[arg(long, default_value = "f32-cl")]
@@ -61,7 +61,7 @@ pub struct PrecisionArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// libtorch intra-op threads (0: libtorch's default).
-    #[arg(long, default_value_t = 0, value_parser = super::bounded::threads())]
+    #[arg(long, default_value_t = 0, value_parser = trainer::binaries::bounded::threads())]
     threads: usize,
     /// Where the comparison is written as CSV.
     #[arg(long, default_value = "precision_check.csv")]
@@ -235,7 +235,7 @@ fn write_plot(args: &PrecisionArgs, task: &str, summary: &[Comparison]) -> Resul
 /// Runs the check and prints the table.
 pub fn run(args: PrecisionArgs) -> Result<()> {
     // A signal ends it at once; the file being written goes with it.
-    super::stop_signals::quit_on_signal("precision-check")?;
+    trainer::binaries::stop_signals::quit_on_signal("precision-check")?;
     ensure!(
         args.every > 0 && args.updates > 0,
         "--updates and --every must be positive"

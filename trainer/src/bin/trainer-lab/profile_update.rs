@@ -1,4 +1,4 @@
-//! `trainer profile-update`: where one D3rQ pixel update's time goes. Three tables from one run:
+//! `trainer-lab profile-update`: where one D3rQ pixel update's time goes. Three tables from one run:
 //! the update's phases as the learner runs them ([`Agent::update_marked`]), each encoder conv and
 //! the critic trunk timed alone at the update's shapes (forward, and backward to input and
 //! weights), and this CPU's peaks measured with libtorch the same run (f32 and bf16 matmul), so
@@ -26,13 +26,13 @@ use super::bench_update::{bench_batch, load_average, parse_variant, stats, sync}
 #[derive(Debug, Args)]
 pub struct ProfileArgs {
     /// Batch size.
-    #[arg(long, default_value_t = 256, value_parser = super::bounded::count(1, 65_536))]
+    #[arg(long, default_value_t = 256, value_parser = trainer::binaries::bounded::count(1, 65_536))]
     batch: usize,
     /// Timed updates (after the warm-up); each layer and peak is timed this many times too.
-    #[arg(long, default_value_t = 5, value_parser = super::bounded::count(1, 10_000))]
+    #[arg(long, default_value_t = 5, value_parser = trainer::binaries::bounded::count(1, 10_000))]
     updates: usize,
     /// Untimed updates first.
-    #[arg(long, default_value_t = 2, value_parser = super::bounded::count(0, 10_000))]
+    #[arg(long, default_value_t = 2, value_parser = trainer::binaries::bounded::count(0, 10_000))]
     warmup: usize,
     /// Critic kind.
     #[arg(long, default_value = "distributional", value_parser = ["distributional", "scalar"])]
@@ -42,7 +42,7 @@ pub struct ProfileArgs {
     #[arg(long)]
     variant: Option<String>,
     /// libtorch intra-op threads (0: libtorch's default).
-    #[arg(long, default_value_t = 0, value_parser = super::bounded::threads())]
+    #[arg(long, default_value_t = 0, value_parser = trainer::binaries::bounded::threads())]
     threads: usize,
     /// Compute device.
     #[arg(long, default_value = "auto", value_parser = ["cpu", "cuda", "auto"])]
