@@ -11,9 +11,10 @@
 //! logs, evaluations), [`run_dir`] (a run's directory), [`checkpoint`] and [`container`] (the
 //! checkpoint and saved-replay file format), [`csv_log`] and [`plot`] (CSV logs, PNG curves),
 //! [`export`] (ONNX export of the policy), [`compare`] (curves of several runs and a published
-//! reference), [`broker`] (remote actors through Redis), [`fsio`] and [`temp_file`] (atomic writes,
-//! temporaries that never outlive their use), [`run_lock`] (one trainer per run directory),
-//! [`binaries`] (what the `trainer` and `trainer-lab` binaries share).
+//! reference), [`report`] (many runs with interval estimates, rliable's conventions), [`broker`]
+//! (remote actors through Redis), [`fsio`] and [`temp_file`] (atomic writes, temporaries that never
+//! outlive their use), [`run_lock`] (one trainer per run directory), [`binaries`] (what the
+//! `trainer` and `trainer-lab` binaries share).
 
 #![warn(missing_docs)]
 
@@ -38,6 +39,7 @@ pub mod nets;
 pub mod optim;
 pub mod plot;
 pub mod replay;
+pub mod report;
 pub mod run_dir;
 pub mod run_lock;
 pub mod temp_file;

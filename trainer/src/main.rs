@@ -37,6 +37,10 @@ enum Command {
     /// Overlay the evaluation curves of runs (mean ± std over each group's seeds) beside a
     /// published reference; a table of returns at chosen frames, a PNG and optionally a CSV.
     Compare(cli::compare_cmd::CompareArgs),
+    /// Many runs with interval estimates (rliable's conventions): mean, median and IQM with
+    /// stratified-bootstrap 95 % intervals per evaluation frame, performance profiles and the
+    /// probability of improvement; Markdown, PNG and CSV.
+    Report(cli::report_cmd::ReportArgs),
     /// Export a run's policy (encoder + actor mean) to ONNX for the runtime.
     Export(cli::export_cmd::ExportArgs),
     /// Serve one pixel env over stdin/stdout for an actor process (internal).
@@ -90,6 +94,7 @@ fn dispatch(command: Command) -> Result<()> {
         }
         Command::Export(args) => cli::export_cmd::run(args)?,
         Command::Compare(args) => cli::compare_cmd::run(args)?,
+        Command::Report(args) => cli::report_cmd::run(args)?,
         // stdout carries the protocol: nothing else may print to it.
         Command::EnvWorker => {
             trainer::binaries::stop_signals::ignore_in_env_worker();
@@ -105,8 +110,8 @@ fn dispatch(command: Command) -> Result<()> {
                 );
             }
             anyhow::bail!(
-                "unrecognized subcommand '{name}': the commands are train, export, compare and \
-                 config (`trainer --help`); the research commands are `trainer-lab`'s"
+                "unrecognized subcommand '{name}': the commands are train, export, compare, report \
+                 and config (`trainer --help`); the research commands are `trainer-lab`'s"
             );
         }
     }

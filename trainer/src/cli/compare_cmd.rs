@@ -9,7 +9,7 @@ use clap::Args;
 
 use trainer::compare::{group, load_reference, load_run, table, Group};
 use trainer::fsio::write_bytes_atomically;
-use trainer::plot::{write_bands, Band};
+use trainer::plot::{write_bands, Axes, Band};
 
 /// Options of `trainer compare`.
 #[derive(Debug, Args)]
@@ -89,13 +89,18 @@ pub fn run(args: CompareArgs) -> Result<()> {
             points: g
                 .curve(max_frame)
                 .into_iter()
-                .map(|(f, s)| (f, s.mean, s.std))
+                .map(|(f, s)| (f, s.mean, s.mean - s.std, s.mean + s.std))
                 .collect(),
             dashed: g.reference,
         })
         .collect();
     let title = args.title.clone().unwrap_or_else(|| tasks.join(", "));
-    write_bands(&args.out, &title, &bands, max_frame)
+    let axes = Axes {
+        title: &title,
+        x: "frames",
+        y: "evaluation return (mean ± std over seeds)",
+    };
+    write_bands(&args.out, &axes, &bands, max_frame)
         .with_context(|| format!("writing the plot {}", args.out.display()))?;
 
     let mut report = table::markdown(&groups, &frames);
@@ -109,7 +114,7 @@ pub fn run(args: CompareArgs) -> Result<()> {
 }
 
 /// Prints `text` to stdout; a reader that closed the pipe early (`| head`) is not an error.
-fn print_report(text: &str) -> Result<()> {
+pub fn print_report(text: &str) -> Result<()> {
     use std::io::Write;
     let mut out = std::io::stdout().lock();
     match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {

@@ -4,4 +4,5 @@
 pub mod compare_cmd;
 pub mod config_args;
 pub mod export_cmd;
+pub mod report_cmd;
 pub mod train_cmd;

@@ -11,7 +11,7 @@ use crate::fsio::{write_atomically, WriteError};
 
 mod bands;
 mod panels;
-pub use bands::{write_bands, Band};
+pub use bands::{write_bands, Axes, Band};
 pub use panels::{write_panels, Panel};
 
 /// Curve data.
