@@ -515,9 +515,6 @@ impl Config {
                 "must hold more than nstep + frame_stack steps",
             );
         }
-        if self.prefetch_batches == 0 {
-            return bad("prefetch_batches", "must be at least 1");
-        }
         if self.actor_sync_every == 0 {
             return bad("actor_sync_every", "must be at least 1");
         }

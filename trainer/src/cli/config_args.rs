@@ -40,6 +40,11 @@ pub struct ConfigArgs {
     /// Keep the replay in checkpoints so resume continues it.
     #[arg(long)]
     pub save_replay: bool,
+    /// The same seed and config give the same train.csv and eval.csv (timing columns aside)
+    /// on the same machine: batches are sampled on the learner's thread when it updates
+    /// (`prefetch_batches = 0`) rather than ahead of it. One actor only (`--actors 1`).
+    #[arg(long)]
+    pub deterministic: bool,
     /// A TOML file of settings (same keys as `trainer config` prints).
     #[arg(long = "config", value_name = "FILE")]
     pub file: Option<PathBuf>,
@@ -78,6 +83,10 @@ impl ConfigArgs {
         put(
             "save_replay",
             self.save_replay.then_some(Value::Boolean(true)),
+        );
+        put(
+            "prefetch_batches",
+            self.deterministic.then_some(Value::Integer(0)),
         );
         t
     }

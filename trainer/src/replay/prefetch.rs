@@ -1,6 +1,10 @@
 //! A sampler thread that keeps a few batches ready, so the learner never waits on sampling,
-//! stack rebuilding, augmentation or tensor creation.
+//! stack rebuilding, augmentation or tensor creation; or, with a depth of 0, sampling on the
+//! learner's own thread when it asks. The thread samples ahead, from the replay as it is then:
+//! whether a batch was drawn before or after an episode went in depends on timing, so only the
+//! inline sampler makes a run reproducible bit for bit (`trainer train --deterministic`).
 
+use std::cell::RefCell;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender};
 use std::sync::Arc;
@@ -39,16 +43,42 @@ pub enum PrefetchError {
 
 type Message<T> = Result<Prepared<T>, PrefetchError>;
 
-/// Owns the sampler thread; dropping it stops the thread.
+/// Owns the sampler thread (dropping it stops the thread), or the inline sampler.
 pub struct Prefetcher<T: Send + 'static> {
     rx: Option<Receiver<Message<T>>>,
     stop: Arc<AtomicBool>,
     handle: Option<JoinHandle<()>>,
+    inline: Option<RefCell<Inline<T>>>,
+}
+
+/// What the inline sampler draws with (depth 0).
+struct Inline<T> {
+    replay: SharedReplay,
+    batch_size: usize,
+    augment: bool,
+    rng: Rng,
+    convert: Box<dyn FnMut(super::HostBatch) -> Result<T, String> + Send>,
+}
+
+impl<T> Inline<T> {
+    fn draw(&mut self) -> Message<T> {
+        let drawn = self
+            .replay
+            .read()?
+            .sample(self.batch_size, self.augment, &mut self.rng);
+        let batch = drawn.map_err(|e| PrefetchError::Timeout(Duration::ZERO, e.to_string()))?;
+        let item = (self.convert)(batch).map_err(PrefetchError::Convert)?;
+        Ok(Prepared {
+            item,
+            rng_after: self.rng.clone(),
+        })
+    }
 }
 
 impl<T: Send + 'static> Prefetcher<T> {
     /// Starts a thread drawing batches of `batch_size` from `replay` with `rng`, converting each
-    /// with `convert` and keeping up to `depth` ready.
+    /// with `convert` and keeping up to `depth` ready; with `depth` 0, no thread: each
+    /// [`Prefetcher::next`] draws and converts on the caller's thread.
     pub fn spawn<F, E>(
         replay: SharedReplay,
         batch_size: usize,
@@ -61,6 +91,20 @@ impl<T: Send + 'static> Prefetcher<T> {
         F: FnMut(super::HostBatch) -> Result<T, E> + Send + 'static,
         E: std::fmt::Display,
     {
+        if depth == 0 {
+            return Self {
+                rx: None,
+                stop: Arc::new(AtomicBool::new(false)),
+                handle: None,
+                inline: Some(RefCell::new(Inline {
+                    replay,
+                    batch_size,
+                    augment,
+                    rng,
+                    convert: Box::new(move |host| convert(host).map_err(|e| e.to_string())),
+                })),
+            };
+        }
         let (tx, rx): (SyncSender<Message<T>>, _) = mpsc::sync_channel(depth.max(1));
         let stop = Arc::new(AtomicBool::new(false));
         let stop_worker = Arc::clone(&stop);
@@ -100,11 +144,15 @@ impl<T: Send + 'static> Prefetcher<T> {
             rx: Some(rx),
             stop,
             handle,
+            inline: None,
         }
     }
 
     /// The next batch, waiting at most `timeout` for one.
     pub fn next_timeout(&self, timeout: Duration) -> Result<Prepared<T>, PrefetchError> {
+        if let Some(inline) = &self.inline {
+            return inline.borrow_mut().draw();
+        }
         let rx = self.rx.as_ref().ok_or(PrefetchError::WorkerGone)?;
         if self.handle.is_none() {
             return Err(PrefetchError::WorkerGone);
