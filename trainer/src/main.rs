@@ -15,10 +15,8 @@ use trainer::config::Config;
 struct Cli {
     #[command(subcommand)]
     command: Command,
-    /// GL backend for rendering: auto (a GPU's EGL device, else OSMesa), egl or osmesa.
-    /// Sets D3RQ_GL, which actor and env worker processes inherit.
-    #[arg(long, global = true, value_name = "auto|egl|osmesa")]
-    gl: Option<mujoco::GlChoice>,
+    #[command(flatten)]
+    gl: trainer::binaries::GlFlag,
 }
 
 #[derive(Subcommand)]
@@ -64,7 +62,7 @@ const LAB_COMMANDS: [&str; 6] = [
 fn main() -> Result<()> {
     trainer::binaries::start_process();
     let cli = Cli::parse();
-    trainer::binaries::set_gl(cli.gl);
+    cli.gl.apply();
     let result = dispatch(cli.command);
     if result.is_err() {
         // Threads still writing (a GIF encoder) would leave their temporaries as the process

@@ -41,10 +41,21 @@ pub fn start_process() {
     }
 }
 
-/// Sets the GL backend for rendering (`--gl`), which actor and env worker processes inherit;
-/// before any thread exists, as it is read when the first renderer is made.
-pub fn set_gl(gl: Option<mujoco::GlChoice>) {
-    if let Some(gl) = gl {
-        std::env::set_var(mujoco::gl::GL_ENV, gl.name());
+/// `--gl`, the flag both binaries take.
+#[derive(Debug, clap::Args)]
+pub struct GlFlag {
+    /// GL backend for rendering: auto (a GPU's EGL device, else OSMesa), egl or osmesa.
+    /// Sets D3RQ_GL, which actor and env worker processes inherit.
+    #[arg(long, global = true, value_name = "auto|egl|osmesa")]
+    pub gl: Option<mujoco::GlChoice>,
+}
+
+impl GlFlag {
+    /// Sets the GL backend it names for this process and its children; before any thread
+    /// exists, as it is read when the first renderer is made.
+    pub fn apply(&self) {
+        if let Some(gl) = self.gl {
+            std::env::set_var(mujoco::gl::GL_ENV, gl.name());
+        }
     }
 }

@@ -22,10 +22,8 @@ use clap::{Parser, Subcommand};
 struct Cli {
     #[command(subcommand)]
     command: Command,
-    /// GL backend for rendering: auto (a GPU's EGL device, else OSMesa), egl or osmesa.
-    /// Sets D3RQ_GL, which env worker processes inherit.
-    #[arg(long, global = true, value_name = "auto|egl|osmesa")]
-    gl: Option<mujoco::GlChoice>,
+    #[command(flatten)]
+    gl: trainer::binaries::GlFlag,
 }
 
 #[derive(Subcommand)]
@@ -53,7 +51,7 @@ enum Command {
 fn main() -> Result<()> {
     trainer::binaries::start_process();
     let cli = Cli::parse();
-    trainer::binaries::set_gl(cli.gl);
+    cli.gl.apply();
     let result = match cli.command {
         Command::BenchUpdate(args) => bench_update::run(args),
         Command::ProfileUpdate(args) => profile_update::run(args),
