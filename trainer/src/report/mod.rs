@@ -96,9 +96,14 @@ impl ReportGroup {
     /// The runs' scores at `frame`, by task (interpolated between evaluations where a run was
     /// not evaluated there: `true` then); runs that do not span `frame` are left out.
     pub fn scores_at(&self, frame: u64) -> (Scores, bool) {
+        self.scores_in(frame, |_| true)
+    }
+
+    /// [`ReportGroup::scores_at`] of the runs of the tasks `keep` takes.
+    fn scores_in(&self, frame: u64, keep: impl Fn(&str) -> bool) -> (Scores, bool) {
         let mut by_task: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
         let mut interpolated = false;
-        for run in &self.runs {
+        for run in self.runs.iter().filter(|r| keep(&r.task)) {
             if let Some((v, interp)) = value_at(&run.points, frame) {
                 by_task.entry(&run.task).or_default().push(v);
                 interpolated |= interp;
@@ -328,42 +333,42 @@ pub fn report(ours: Vec<ReportGroup>, references: Vec<ReportGroup>, b: &Bootstra
         .collect();
     let mut improvements = Vec::new();
     for x in 0..groups.len() {
-        for y in 0..groups.len() {
-            if x == y {
-                continue;
-            }
+        for y in x + 1..groups.len() {
             let common: Vec<String> = groups[x]
                 .tasks()
                 .intersection(&groups[y].tasks())
                 .map(|t| t.to_string())
                 .collect();
             if common.is_empty() {
-                if x < y {
-                    notes.push(format!(
-                        "{} and {} share no task: no probability of improvement",
-                        groups[x].name, groups[y].name
-                    ));
-                }
+                notes.push(format!(
+                    "{} and {} share no task: no probability of improvement",
+                    groups[x].name, groups[y].name
+                ));
                 continue;
             }
-            let keep = |g: &ReportGroup| ReportGroup {
-                runs: g
-                    .runs
-                    .iter()
-                    .filter(|r| common.contains(&r.task))
-                    .cloned()
-                    .collect(),
-                ..g.clone()
-            };
-            let (sx, _) = keep(&groups[x]).scores_at(last_frame);
-            let (sy, _) = keep(&groups[y]).scores_at(last_frame);
+            let shared = |task: &str| common.iter().any(|t| t == task);
+            let (sx, _) = groups[x].scores_in(last_frame, shared);
+            let (sy, _) = groups[y].scores_in(last_frame, shared);
             if sx.tasks.len() != common.len() || sy.tasks.len() != common.len() {
                 continue; // a run set without scores at the last frame
             }
+            let e = b.estimate_pair(&sx, &sy, stats::probability_of_improvement);
+            // P(Y > X) = 1 − P(X > Y) on every resample (ties count ½ both ways).
+            let reverse = Estimate {
+                value: 1.0 - e.value,
+                low: 1.0 - e.high,
+                high: 1.0 - e.low,
+            };
             improvements.push(Improvement {
                 x,
                 y,
-                estimate: b.estimate_pair(&sx, &sy, stats::probability_of_improvement),
+                estimate: e,
+                tasks: common.clone(),
+            });
+            improvements.push(Improvement {
+                x: y,
+                y: x,
+                estimate: reverse,
                 tasks: common,
             });
         }
