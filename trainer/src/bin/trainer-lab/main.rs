@@ -6,6 +6,7 @@
 mod bench_acting;
 mod bench_broker;
 mod bench_update;
+mod native_layers;
 mod parity_bundle;
 mod precision_check;
 mod profile_update;

@@ -21,6 +21,7 @@ use trainer::nets::layers::to_channels_last;
 use trainer::nets::{conv_layers, ConvLayer};
 
 use super::bench_update::{bench_batch, load_average, parse_variant, stats, sync};
+use super::native_layers::native_layers;
 
 /// Options of the profile.
 #[derive(Debug, Args)]
@@ -313,6 +314,21 @@ pub fn run(args: ProfileArgs) -> Result<()> {
     );
     let mut rows = phases(spec, &args, device)?;
     rows.extend(layers(spec, &args, device));
+    if spec.native_convs {
+        let d = spec.obs.dims();
+        let convs = conv_layers(d[0] as i64, d[1] as i64, d[2] as i64);
+        let mut timer = |f: &mut dyn FnMut()| time_ms(args.updates, device, f);
+        rows.extend(
+            native_layers(&convs, args.batch as i64, &mut timer)?
+                .into_iter()
+                .map(|r| Row {
+                    table: "native",
+                    name: r.name,
+                    ms: r.ms,
+                    gflop: Some(r.gflop),
+                }),
+        );
+    }
     rows.extend(peaks(&args, device));
     println!("load average after {}\n", load_average());
 
@@ -363,6 +379,20 @@ pub fn run(args: ProfileArgs) -> Result<()> {
             g,
             100.0 * g / peak_f32
         );
+    }
+    if rows.iter().any(|r| r.table == "native") {
+        println!("\n| layer alone on the native kernels (what the update ran) | ms (median) | GFLOP | GFLOP/s | of f32 matmul peak |\n|---|---|---|---|---|");
+        for r in rows.iter().filter(|r| r.table == "native") {
+            let g = gflops(r).unwrap_or(f64::NAN);
+            println!(
+                "| {} | {:.1} | {:.2} | {:.0} | {:.0} % |",
+                r.name,
+                r.ms,
+                r.gflop.unwrap_or(f64::NAN),
+                g,
+                100.0 * g / peak_f32
+            );
+        }
     }
     println!("\n| this CPU's peak (libtorch, same run) | ms (median) | GFLOP/s |\n|---|---|---|");
     for r in rows.iter().filter(|r| r.table == "peak") {

@@ -20,7 +20,9 @@ fn block_for(width: usize) -> usize {
 }
 
 /// `out[n][oy][ox][co] = then(bias[co] + Σ_tap x[n][oy·s + ky][ox·s + kx][ci] · w[tap][co])`
-/// for the images of `x` (and `out`), taps in (ky, kx, ci) order.
+/// for the images of `x` (and `out`), taps in (ky, kx, ci) order. Input rows outside
+/// `nonzero_rows` are known to be zero: the kernel rows over them are skipped (the input
+/// gradient's zero border; `0..in_h` skips nothing).
 ///
 /// # Safety
 /// The CPU has AVX2 and FMA; `x` holds `x.len() / shape.in_len()` whole images and `out` as
@@ -33,8 +35,11 @@ pub unsafe fn forward(
     bias: &[f32],
     then: Epilogue,
     out: &mut [f32],
+    nonzero_rows: std::ops::Range<usize>,
 ) {
     let window = s.window_offsets();
+    // Taps (and weight rows) of one kernel row.
+    let row_taps = s.kernel * s.cin;
     let pix_stride = s.stride * s.cin;
     let p = block_for(s.out_w);
     let images = x
@@ -47,6 +52,12 @@ pub unsafe fn forward(
         };
         for c0 in (0..s.cout).step_by(16) {
             for oy in 0..s.out_h {
+                // The kernel rows ky whose input row oy·stride + ky may be nonzero.
+                let top = oy * s.stride;
+                let ky_end = nonzero_rows.end.saturating_sub(top).min(s.kernel);
+                let ky_start = nonzero_rows.start.saturating_sub(top).min(ky_end);
+                let window = &window[ky_start * s.kernel..ky_end * s.kernel];
+                let w_rows = w.as_ptr().add(ky_start * row_taps * s.cout);
                 let mut x0 = 0;
                 while x0 < s.out_w {
                     // Overlap the last block with the previous one rather than run a narrower
@@ -57,9 +68,9 @@ pub unsafe fn forward(
                             .as_ptr()
                             .add((oy * s.stride * s.in_w + xs0 * s.stride) * s.cin),
                         pix_stride,
-                        window: &window,
+                        window,
                         cin: s.cin,
-                        w: w.as_ptr().add(c0),
+                        w: w_rows.add(c0),
                         cout: s.cout,
                         bias: bias.as_ptr().add(c0),
                         out: out_img.as_mut_ptr().add((oy * s.out_w + xs0) * s.cout + c0),

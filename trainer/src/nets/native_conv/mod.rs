@@ -310,7 +310,7 @@ fn run_forward(
         // SAFETY: `available()` checked AVX2 and FMA; the slices (and the gate's) hold `n`
         // whole images and the weights and biases have the lengths checked above.
         unsafe {
-            avx2::forward(s, x, packed, bias, then, out)
+            avx2::forward(s, x, packed, bias, then, out, 0..s.in_h)
         }
     });
     Ok(out)
@@ -362,39 +362,99 @@ pub fn weight_grad(s: &ConvShape, x: &Tensor, dy: &Tensor) -> Result<Tensor, Nat
 /// The gradient of a stride-1 convolution's input, `[B, in_h, in_w, cin]`, from its output
 /// gradient `dy` (`[B, out_h, out_w, cout]`) and PyTorch-layout `weight`; with `relu_output`
 /// (the input itself, when a ReLU made it), the gradient before that ReLU instead.
+///
+/// Each thread pads one image of `dy` at a time into a scratch image that stays in cache
+/// (rather than padding the whole batch in memory first) and skips the kernel rows that fall
+/// on its zero border.
 pub fn input_grad(
     s: &ConvShape,
     dy: &Tensor,
     weight: &Tensor,
     relu_output: Option<&Tensor>,
 ) -> Result<Tensor, NativeConvError> {
-    if s.stride != 1 || !s.cin.is_multiple_of(16) {
+    if !available() {
+        return Err(NativeConvError::Unsupported);
+    }
+    if s.stride != 1 || !s.cin.is_multiple_of(16) || !s.cout.is_multiple_of(16) {
         return Err(NativeConvError::Shape(format!(
-            "input gradient of {s:?} (needs stride 1 and input channels a multiple of 16)"
+            "input gradient of {s:?} (needs stride 1 and channels a multiple of 16)"
         )));
     }
-    let pad = (s.kernel - 1) as i64;
-    let padded = dy.constant_pad_nd([0, 0, pad, pad, pad, pad]);
-    let g = s.input_grad();
-    let then = match relu_output {
-        Some(x) if x.size() == [dy.size()[0], s.in_h as i64, s.in_w as i64, s.cin as i64] => {
-            Epilogue::Gate(data(x)?)
+    let size = dy.size();
+    let batch = match size.as_slice() {
+        [b, h, w, c] if [*h, *w, *c] == [s.out_h as i64, s.out_w as i64, s.cout as i64] => {
+            *b as usize
         }
-        Some(x) => {
+        _ => {
             return Err(NativeConvError::Shape(format!(
-                "ReLU output {:?} for the input of {s:?}",
-                x.size()
+                "output gradient {size:?} for {s:?}"
             )))
         }
-        None => Epilogue::None,
     };
-    run_forward(
-        &g,
-        &padded,
-        &pack_input_grad(s, &host(weight)?),
-        &vec![0.0; s.cin],
-        then,
-    )
+    let gate = match relu_output {
+        Some(x) => {
+            if batch_of(s, x)? != batch {
+                return Err(NativeConvError::Shape(format!(
+                    "ReLU output {:?} for the input of {s:?}",
+                    x.size()
+                )));
+            }
+            Some(data(x)?)
+        }
+        None => None,
+    };
+    let g = s.input_grad();
+    let pad = s.kernel - 1;
+    let packed = pack_input_grad(s, &host(weight)?);
+    let zero_bias = vec![0.0; s.cin];
+    let grad = data(dy)?;
+    let mut out = Tensor::empty(
+        [batch as i64, s.in_h as i64, s.in_w as i64, s.cin as i64],
+        (Kind::Float, Device::Cpu),
+    );
+    let out_addr = data_mut(&mut out)?.as_mut_ptr() as usize;
+    let dy_row = s.out_w * s.cout;
+    over_images(batch, threads(), |first, n| {
+        // Zero once: each image overwrites only the interior.
+        let mut padded = vec![0.0f32; g.in_len()];
+        for i in first..first + n {
+            for (oy, row) in grad[i * s.out_len()..][..s.out_len()]
+                .chunks_exact(dy_row)
+                .enumerate()
+            {
+                let at = ((oy + pad) * g.in_w + pad) * g.cin;
+                padded[at..at + dy_row].copy_from_slice(row);
+            }
+            // SAFETY: each call writes the disjoint output image `i` of `out`, which
+            // outlives the scoped threads; no other reference writes it.
+            let out_img = unsafe {
+                std::slice::from_raw_parts_mut(
+                    (out_addr as *mut f32).add(i * s.in_len()),
+                    s.in_len(),
+                )
+            };
+            let then = match gate {
+                Some(x) => Epilogue::Gate(&x[i * s.in_len()..][..s.in_len()]),
+                None => Epilogue::None,
+            };
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `available()` checked AVX2 and FMA; `padded` is one whole input image of
+            // `g`, `out_img` (and the gate) one whole output of it; the weights are
+            // `g.taps() × g.cout` and the bias `g.cout` long.
+            unsafe {
+                avx2::forward(
+                    &g,
+                    &padded,
+                    &packed,
+                    &zero_bias,
+                    then,
+                    out_img,
+                    pad..pad + s.out_h,
+                )
+            }
+        }
+    });
+    Ok(out)
 }
 
 fn batch_of(s: &ConvShape, x: &Tensor) -> Result<usize, NativeConvError> {
