@@ -238,19 +238,12 @@ impl Encoder {
         dh: &Tensor,
     ) -> Result<Vec<(String, Tensor)>, NativeConvError> {
         tch::no_grad(|| {
-            let last = &tape.last;
-            let size = last.size();
             // Back to channels-last, through the last ReLU.
-            let mut dy = dh
-                .view([size[0], size[3], size[1], size[2]])
-                .permute([0, 2, 3, 1])
-                .contiguous()
-                * last.gt(0.0);
+            let mut dy = native_conv::relu_grad_to_channels_last(&dh.contiguous(), &tape.last)?;
             let mut grads = Vec::new();
             for i in (0..self.convs.len()).rev() {
                 let (shape, x) = (&self.shapes[i], &tape.inputs[i]);
-                let mut dw = native_conv::weight_grad(shape, x, &dy)?;
-                let db = dy.sum_dim_intlist([0, 1, 2].as_slice(), false, Kind::Float);
+                let (mut dw, db) = native_conv::weight_grad(shape, x, &dy)?;
                 if i > 0 {
                     // Through this conv to its input, then through the ReLU that made it.
                     dy = native_conv::input_grad(shape, &dy, &self.convs[i].weight, Some(x))?;

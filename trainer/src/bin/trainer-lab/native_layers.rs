@@ -62,8 +62,8 @@ pub fn native_layers(
         time("forward + ReLU", &mut || {
             native_conv::forward(&s, &x, &w, &b, true)
         });
-        time("weight gradient", &mut || {
-            native_conv::weight_grad(&s, &x, &dy)
+        time("weight and bias gradients", &mut || {
+            native_conv::weight_grad(&s, &x, &dy).map(|(dw, _)| dw)
         });
         if i > 0 {
             time("input gradient + ReLU gate", &mut || {

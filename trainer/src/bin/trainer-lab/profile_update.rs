@@ -77,10 +77,18 @@ fn time_ms(n: usize, device: Device, mut f: impl FnMut()) -> f64 {
     stats(&ms).0
 }
 
-/// The update's phases: medians over `args.updates` updates, and the whole update.
+/// The f32 matmul the peak is measured with, `n`³.
+const PEAK_N: i64 = 2048;
+
+/// The update's phases: medians over `args.updates` updates, and the whole update; and the
+/// f32 matmul peak timed right after each update, so that on a shared machine whose speed
+/// drifts the update is set against the peak of the same moments.
 fn phases(spec: AgentSpec, args: &ProfileArgs, device: Device) -> Result<Vec<Row>> {
     tch::manual_seed(0);
     let mut agent = Agent::new(spec, device);
+    let peak_a = Tensor::randn([PEAK_N, PEAK_N], (Kind::Float, device));
+    let peak_b = Tensor::randn([PEAK_N, PEAK_N], (Kind::Float, device));
+    let mut peak_ms = Vec::new();
     let batches = [
         bench_batch(&spec, args.batch, device),
         bench_batch(&spec, args.batch, device),
@@ -105,6 +113,10 @@ fn phases(spec: AgentSpec, args: &ProfileArgs, device: Device) -> Result<Vec<Row
         stats.critic_loss.f_double_value(&[])?;
         if timed {
             whole.push(start.elapsed().as_secs_f64() * 1e3);
+            let t0 = Instant::now();
+            let _ = peak_a.matmul(&peak_b);
+            sync(device);
+            peak_ms.push(t0.elapsed().as_secs_f64() * 1e3);
         }
     }
     let mut rows: Vec<Row> = UPDATE_PHASES
@@ -122,6 +134,12 @@ fn phases(spec: AgentSpec, args: &ProfileArgs, device: Device) -> Result<Vec<Row
         name: "whole update".into(),
         ms: stats(&whole).0,
         gflop: None,
+    });
+    rows.push(Row {
+        table: "peak",
+        name: format!("matmul f32 {PEAK_N}×{PEAK_N}×{PEAK_N}, between the updates"),
+        ms: stats(&peak_ms).0,
+        gflop: Some(2.0 * (PEAK_N * PEAK_N * PEAK_N) as f64 / 1e9),
     });
     Ok(rows)
 }
@@ -230,7 +248,7 @@ fn peaks(args: &ProfileArgs, device: Device) -> Vec<Row> {
         2048
     };
     [
-        (Kind::Float, "f32", 2048i64),
+        (Kind::Float, "f32", PEAK_N),
         (Kind::BFloat16, "bf16", bf16_n),
     ]
     .into_iter()
@@ -263,7 +281,7 @@ fn work_line(work: &UpdateWork, ms: f64, peak_f32: f64, peak_bf16: f64, device: 
     };
     format!(
         "whole update: {:.1} GFLOP (encoder {:.1}, trunks {:.1}, MLPs {:.1}) in {ms:.0} ms = \
-         {rate:.0} GFLOP/s: {:.0} % of this run's f32 matmul peak ({peak_f32:.0} GFLOP/s); {bf16}",
+         {rate:.0} GFLOP/s: {:.0} % of the f32 matmul peak timed between the updates ({peak_f32:.0} GFLOP/s); {bf16}",
         work.total(),
         work.encoder,
         work.trunks,
@@ -345,19 +363,25 @@ pub fn run(args: ProfileArgs) -> Result<()> {
             100.0 * r.ms / whole
         );
     }
-    let peak = |name: &str| {
+    let peak = |name: &str, between: bool| {
         rows.iter()
-            .find(|r| r.table == "peak" && r.name.starts_with(name))
+            .find(|r| {
+                r.table == "peak"
+                    && r.name.starts_with(name)
+                    && r.name.contains("between") == between
+            })
             .and_then(gflops)
             .unwrap_or(f64::NAN)
     };
-    let (peak_f32, peak_bf16) = (peak("matmul f32"), peak("matmul bf16"));
+    // The layers are set against the peak timed beside them, the update against the one timed
+    // between the updates.
+    let (peak_f32, peak_bf16) = (peak("matmul f32", false), peak("matmul bf16", false));
     println!(
         "\n{}",
         work_line(
             &update_work(&spec, args.batch as i64),
             whole,
-            peak_f32,
+            peak("matmul f32", true),
             peak_bf16,
             device
         )

@@ -148,13 +148,21 @@ unsafe fn forward_block<const P: usize>(a: &Block) {
 
 /// `dw[tap][co] += Σ_{n, oy, ox} x[n][oy·s + ky][ox·s + kx][ci] · dy[n][oy][ox][co]` over the
 /// images of `x` and `dy`, for the taps whose input offsets `taps` lists (padded to a multiple
-/// of [`TAP_BLOCK`]; `dw` has a row per entry of `taps`).
+/// of [`TAP_BLOCK`]; `dw` has a row per entry of `taps`), and the bias gradient
+/// `db[co] += Σ_{n, oy, ox} dy[n][oy][ox][co]` while each gradient row is in L1.
 ///
 /// # Safety
 /// The CPU has AVX2 and FMA; `x` and `dy` hold the same number of whole images; every entry
-/// of `taps` is an offset within an input window; `dw` is `taps.len() × cout`.
+/// of `taps` is an offset within an input window; `dw` is `taps.len() × cout`, `db` `cout`.
 #[target_feature(enable = "avx2,fma")]
-pub unsafe fn weight_grad(s: &ConvShape, x: &[f32], dy: &[f32], taps: &[usize], dw: &mut [f32]) {
+pub unsafe fn weight_grad(
+    s: &ConvShape,
+    x: &[f32],
+    dy: &[f32],
+    taps: &[usize],
+    dw: &mut [f32],
+    db: &mut [f32],
+) {
     let pix_stride = s.stride * s.cin;
     for (img, dy_img) in x.chunks_exact(s.in_len()).zip(dy.chunks_exact(s.out_len())) {
         // One output row at a time: its gradient rows and the input rows under it stay in L1
@@ -188,6 +196,12 @@ pub unsafe fn weight_grad(s: &ConvShape, x: &[f32], dy: &[f32], taps: &[usize], 
                         _mm256_storeu_ps(acc_at.add(j * s.cout), acc_j[0]);
                         _mm256_storeu_ps(acc_at.add(j * s.cout + 8), acc_j[1]);
                     }
+                }
+            }
+            let dy_pixels = std::slice::from_raw_parts(dy_row, s.out_w * s.cout);
+            for pixel in dy_pixels.chunks_exact(s.cout) {
+                for (d, g) in db.iter_mut().zip(pixel) {
+                    *d += g;
                 }
             }
         }

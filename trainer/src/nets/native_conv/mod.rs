@@ -316,9 +316,14 @@ fn run_forward(
     Ok(out)
 }
 
-/// The gradient of the weights, PyTorch's `[cout, cin, k, k]`, from the input `x`
-/// (`[B, in_h, in_w, cin]`) and the output gradient `dy` (`[B, out_h, out_w, cout]`).
-pub fn weight_grad(s: &ConvShape, x: &Tensor, dy: &Tensor) -> Result<Tensor, NativeConvError> {
+/// The gradients of the weights, PyTorch's `[cout, cin, k, k]`, and of the bias (`[cout]`),
+/// from the input `x` (`[B, in_h, in_w, cin]`) and the output gradient `dy`
+/// (`[B, out_h, out_w, cout]`).
+pub fn weight_grad(
+    s: &ConvShape,
+    x: &Tensor,
+    dy: &Tensor,
+) -> Result<(Tensor, Tensor), NativeConvError> {
     if !available() {
         return Err(NativeConvError::Unsupported);
     }
@@ -335,6 +340,7 @@ pub fn weight_grad(s: &ConvShape, x: &Tensor, dy: &Tensor) -> Result<Tensor, Nat
     let taps = s.padded_tap_offsets();
     let parts = over_images(batch, threads(), |first, n| {
         let mut dw = vec![0.0f32; taps.len() * s.cout];
+        let mut db = vec![0.0f32; s.cout];
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `available()` checked AVX2 and FMA; `x` and `dy` hold the same `n` whole
         // images; every tap offset lies in a kernel window; `dw` is `taps × cout`.
@@ -345,18 +351,94 @@ pub fn weight_grad(s: &ConvShape, x: &Tensor, dy: &Tensor) -> Result<Tensor, Nat
                 &grad[first * s.out_len()..(first + n) * s.out_len()],
                 &taps,
                 &mut dw,
+                &mut db,
             )
         };
-        dw
+        (dw, db)
     });
     let k = s.kernel;
     let mut torch_layout = vec![0.0f32; s.taps() * s.cout];
-    for part in &parts {
+    let mut bias = vec![0.0f32; s.cout];
+    for (dw, db) in &parts {
         each_weight(s, |co, ci, ky, kx, i| {
-            torch_layout[i] += part[forward_index(s, co, ci, ky, kx)]
+            torch_layout[i] += dw[forward_index(s, co, ci, ky, kx)]
         });
+        for (sum, part) in bias.iter_mut().zip(db) {
+            *sum += part;
+        }
     }
-    Ok(Tensor::from_slice(&torch_layout).view([s.cout as i64, s.cin as i64, k as i64, k as i64]))
+    let dw =
+        Tensor::from_slice(&torch_layout).view([s.cout as i64, s.cin as i64, k as i64, k as i64]);
+    Ok((dw, Tensor::from_slice(&bias)))
+}
+
+/// `dy[n][y][x][c] = dh[n][(c·H + y)·W + x]` where `last[n][y][x][c] > 0`, else 0: the gradient
+/// of the encoder's output (flattened in NCHW order) back through the last ReLU, channels-last
+/// as the kernels take it, in one pass (libtorch's permute, copy and mask took three).
+pub fn relu_grad_to_channels_last(dh: &Tensor, last: &Tensor) -> Result<Tensor, NativeConvError> {
+    let size = last.size();
+    let [b, h, w, c] = size[..] else {
+        return Err(NativeConvError::Shape(format!(
+            "a ReLU output of {size:?}, not [B, H, W, C]"
+        )));
+    };
+    if dh.size() != [b, h * w * c] {
+        return Err(NativeConvError::Shape(format!(
+            "a gradient of {:?} for a ReLU output of {size:?}",
+            dh.size()
+        )));
+    }
+    let (pixels, channels) = ((h * w) as usize, c as usize);
+    let image = pixels * channels;
+    let (src, gate) = (data(dh)?, data(last)?);
+    let mut out = Tensor::empty(size.as_slice(), (Kind::Float, Device::Cpu));
+    over_output_images(data_mut(&mut out)?, image, threads(), |first, chunk| {
+        for (k, out_img) in chunk.chunks_exact_mut(image).enumerate() {
+            let n = first + k;
+            let (src, gate) = (&src[n * image..][..image], &gate[n * image..][..image]);
+            // Pixel blocks: the block of output written channel by channel stays in L1.
+            for p0 in (0..pixels).step_by(64) {
+                let p1 = (p0 + 64).min(pixels);
+                for ch in 0..channels {
+                    let plane = &src[ch * pixels..][p0..p1];
+                    for (p, &g) in (p0..p1).zip(plane) {
+                        let at = p * channels + ch;
+                        out_img[at] = if gate[at] > 0.0 { g } else { 0.0 };
+                    }
+                }
+            }
+        }
+    });
+    Ok(out)
+}
+
+/// Splits `out`, whole images of `image_len` floats, over libtorch's threads as scoped
+/// threads: `work(first_image, images)`.
+fn over_output_images(
+    out: &mut [f32],
+    image_len: usize,
+    threads: usize,
+    work: impl Fn(usize, &mut [f32]) + Sync,
+) {
+    let batch = out.len() / image_len.max(1);
+    let per = batch.div_ceil(threads.clamp(1, batch.max(1))).max(1);
+    std::thread::scope(|scope| {
+        let work = &work;
+        let mut shares = out.chunks_mut(per * image_len).enumerate();
+        let first = shares.next();
+        let handles: Vec<_> = shares
+            .map(|(i, share)| scope.spawn(move || work(i * per, share)))
+            .collect();
+        // The calling thread takes the first share.
+        if let Some((_, share)) = first {
+            work(0, share);
+        }
+        for h in handles {
+            if let Err(panic) = h.join() {
+                std::panic::resume_unwind(panic);
+            }
+        }
+    });
 }
 
 /// The gradient of a stride-1 convolution's input, `[B, in_h, in_w, cin]`, from its output

@@ -42,8 +42,12 @@ fn forward_weight_and_input_gradients_match_libtorch() {
         let bias = Tensor::randn([32], opts).set_requires_grad(true);
         let y = x.conv2d(&weight, Some(&bias), [stride], [0], [1], 1).relu();
         let dy = Tensor::randn(y.size(), opts);
-        let grads =
-            Tensor::run_backward(&[(&y * &dy).sum(Kind::Float)], &[&x, &weight], false, false);
+        let grads = Tensor::run_backward(
+            &[(&y * &dy).sum(Kind::Float)],
+            &[&x, &weight, &bias],
+            false,
+            false,
+        );
 
         let ours = tch::no_grad(|| {
             forward(
@@ -64,11 +68,16 @@ fn forward_weight_and_input_gradients_match_libtorch() {
 
         // Through the ReLU, as the encoder's backward does.
         let dy_pre = nhwc(&(&dy * y.gt(0.0)));
-        let dw = weight_grad(&shape, &nhwc(&x.detach()), &dy_pre).unwrap();
+        let (dw, db) = weight_grad(&shape, &nhwc(&x.detach()), &dy_pre).unwrap();
         let err = max_rel(&dw, &grads[1]);
         assert!(
             err < 1e-5,
             "weight gradient {cin}×{h}×{w} s{stride}: relative error {err}"
+        );
+        let err = max_rel(&db, &grads[2]);
+        assert!(
+            err < 1e-5,
+            "bias gradient {cin}×{h}×{w} s{stride}: relative error {err}"
         );
 
         if stride == 1 {
@@ -90,6 +99,23 @@ fn forward_weight_and_input_gradients_match_libtorch() {
             assert!(input_grad(&shape, &dy_pre, &weight.detach(), None).is_err());
         }
     }
+}
+
+#[test]
+fn the_flattened_gradient_goes_back_through_the_last_relu_channels_last() {
+    tch::manual_seed(3);
+    let opts = (Kind::Float, Device::Cpu);
+    // An odd pixel count (not a multiple of the 64-pixel blocks), as the encoder's 35 × 35.
+    let last = Tensor::randn([3, 9, 11, 32], opts).relu();
+    let dh = Tensor::randn([3, 32 * 9 * 11], opts);
+    let ours = relu_grad_to_channels_last(&dh, &last).unwrap();
+    let torch = dh.view([3, 32, 9, 11]).permute([0, 2, 3, 1]) * last.gt(0.0);
+    assert_eq!(ours.size(), torch.size());
+    assert_eq!(max_rel(&ours, &torch), 0.0);
+    assert!(matches!(
+        relu_grad_to_channels_last(&dh.narrow(1, 0, 10), &last),
+        Err(NativeConvError::Shape(_))
+    ));
 }
 
 #[test]
