@@ -43,7 +43,7 @@ use crate::train::episode_source::{
 use crate::train::error::TrainError;
 use crate::train::loop_end::LoopEnd;
 use crate::train::ratio_gate::RatioGate;
-use crate::train::session::{Session, EVAL_STREAM};
+use crate::train::session::Session;
 use crate::train::stop::StopRequest;
 
 /// The policy version the learner published last, compiled once for the runtime's native
@@ -348,7 +348,6 @@ pub fn run(
     broker_url: Option<&str>,
     stop: &StopRequest,
 ) -> Result<(), TrainError> {
-    let mut eval_seed = Some(s.env_seed(EVAL_STREAM));
     let mut versions = Versions::new(s)?;
     let first_model = match s.config().actors {
         0 => None,
@@ -406,7 +405,7 @@ pub fn run(
                 seed_steps,
             },
             rng: s.actor_rng(index).clone(),
-            first_seed: s.env_seed(index as u64),
+            first_seed: s.episode_seed(index as u64, s.counters().global_episode),
             train_steps,
         };
         let for_actor = Arc::clone(&shared);
@@ -453,7 +452,7 @@ pub fn run(
                 s.log_evaluation(done.point, done.result)?;
             }
             if !background.in_flight() && s.eval_due_crossing() {
-                s.start_background_eval(&mut background, eval_seed.take())?;
+                s.start_background_eval(&mut background)?;
             }
             if s.checkpoint_if_due()? {
                 if let (Some(r), Some(cursor)) = (remote.as_mut(), s.broker_cursor()) {
@@ -521,7 +520,7 @@ pub fn run(
         Ok(false) => {
             take_episodes(s, &mut local, &shared.steps)?;
             s.set_steps(shared.steps.load(Ordering::Relaxed));
-            let final_eval = s.final_background_eval(&mut background, eval_seed);
+            let final_eval = s.final_background_eval(&mut background);
             background.finish();
             // The weights are checkpointed whether or not their evaluation could run.
             (LoopEnd::Finished, final_eval)

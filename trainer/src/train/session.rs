@@ -279,19 +279,25 @@ impl Session {
         self.agent.spec().obs
     }
 
-    /// The seed for the first reset of env stream `stream` (0.. actors, `EVAL_STREAM` for the
-    /// evaluation env): DrQ-v2's seed on a fresh run; after a resume a seed derived from the
-    /// resume count (the task generators' states are not checkpointed).
-    pub fn env_seed(&self, stream: u64) -> u32 {
-        let base = if stream == EVAL_STREAM { 0 } else { stream };
-        if self.position.counters.resumes == 0 {
+    /// The seed of the reset that starts episode `episode` (0, 1, …) of env stream `stream`
+    /// (0.. actors; `EVAL_STREAM`, the evaluation env, where `episode` is the frame an
+    /// evaluation starts at): DrQ-v2's seed for episode 0, and for each later one a seed drawn
+    /// from (seed, stream, episode). Every reset of the one-actor loop and every evaluation
+    /// is thus a function of the run's position, so a run resumed from a checkpoint resets
+    /// its environments exactly as the run that never stopped.
+    pub fn episode_seed(&self, stream: u64, episode: u64) -> u32 {
+        if episode == 0 {
+            let base = if stream == EVAL_STREAM { 0 } else { stream };
             return (self.config.seed + base) as u32;
         }
-        let mut r = Rng::for_stream(
-            self.config.seed ^ (u64::from(self.position.counters.resumes) << 40),
-            stream,
-        );
-        r.next_u64() as u32
+        let of_stream = Rng::for_stream(self.config.seed, stream).next_u64();
+        Rng::for_stream(of_stream, episode).next_u64() as u32
+    }
+
+    /// The seed of the evaluation starting now ([`Session::episode_seed`]); its later episodes
+    /// continue the env's generator.
+    fn eval_seed(&self) -> u32 {
+        self.episode_seed(EVAL_STREAM, self.frame())
     }
 
     /// Whether the learner may update at agent step `step`: after the seed steps, on every
@@ -387,17 +393,13 @@ impl Session {
 
     /// Evaluates the current policy on `env` (on this thread), logs it, redraws the curve and
     /// the GIF.
-    pub fn evaluate(
-        &mut self,
-        env: &mut dyn AgentEnv,
-        first_seed: Option<u32>,
-    ) -> Result<(), TrainError> {
+    pub fn evaluate(&mut self, env: &mut dyn AgentEnv) -> Result<(), TrainError> {
         let eval_start = Instant::now();
         let result = evaluate(
             &self.agent.policy,
             env,
             self.config.eval_episodes,
-            first_seed,
+            Some(self.eval_seed()),
             self.config.save_gif,
         )?;
         let point = self.eval_point(eval_start.elapsed().as_secs_f64());
@@ -408,12 +410,12 @@ impl Session {
     pub fn start_background_eval(
         &mut self,
         background: &mut BackgroundEval,
-        first_seed: Option<u32>,
     ) -> Result<(), TrainError> {
         let weights = self.agent.policy.host_weights()?;
+        let seed = self.eval_seed();
         // It overlaps training: no seconds to leave out of training frames/s.
         let point = self.eval_point(0.0);
-        background.submit(point, weights, first_seed)
+        background.submit(point, weights, Some(seed))
     }
 
     /// The run's position for an evaluation taken now that took `seconds` of training time.
@@ -489,13 +491,12 @@ impl Session {
     pub fn final_background_eval(
         &mut self,
         background: &mut BackgroundEval,
-        first_seed: Option<u32>,
     ) -> Result<(), TrainError> {
         if let Some(done) = background.wait()? {
             self.log_evaluation(done.point, done.result)?;
         }
         if self.position.last_eval_frame != Some(self.frame()) {
-            self.start_background_eval(background, first_seed)?;
+            self.start_background_eval(background)?;
             if let Some(done) = background.wait()? {
                 self.log_evaluation(done.point, done.result)?;
             }
@@ -504,13 +505,9 @@ impl Session {
     }
 
     /// Evaluates at the end of training unless that frame was just evaluated.
-    pub fn final_eval(
-        &mut self,
-        env: &mut dyn AgentEnv,
-        first_seed: Option<u32>,
-    ) -> Result<(), TrainError> {
+    pub fn final_eval(&mut self, env: &mut dyn AgentEnv) -> Result<(), TrainError> {
         if self.position.last_eval_frame != Some(self.frame()) {
-            self.evaluate(env, first_seed)?;
+            self.evaluate(env)?;
         }
         Ok(())
     }

@@ -10,7 +10,7 @@ use acting::{Actor, Exploration};
 use crate::env::{make_env, AgentEnv};
 use crate::train::error::TrainError;
 use crate::train::loop_end::LoopEnd;
-use crate::train::session::{Session, EVAL_STREAM};
+use crate::train::session::Session;
 use crate::train::stop::StopRequest;
 
 /// Runs the loop until `train_frames`, then evaluates and checkpoints a last time; or, once
@@ -23,7 +23,6 @@ use crate::train::stop::StopRequest;
 /// 0.1–2 ms forward: trainer/README, "Actors are the runtime").
 pub fn run(s: &mut Session, env: Box<dyn AgentEnv>, stop: &StopRequest) -> Result<(), TrainError> {
     let mut eval_env = make_env(s.config(), s.config().save_gif)?;
-    let mut eval_seed = Some(s.env_seed(EVAL_STREAM));
     let prefetcher = s.prefetcher();
     let seed_steps = s.config().seed_steps();
     let train_steps = s.config().train_steps();
@@ -32,7 +31,7 @@ pub fn run(s: &mut Session, env: Box<dyn AgentEnv>, stop: &StopRequest) -> Resul
         seed_steps,
     };
     let mut actor = Actor::new(env, exploration, s.actor_rng(0).clone());
-    actor.reset(Some(s.env_seed(0)))?;
+    actor.reset(Some(s.episode_seed(0, s.counters().global_episode)))?;
     let mut ep_start = Instant::now();
     let mut replay_steps = s.replay().read().map(|r| r.steps_added()).unwrap_or(0);
 
@@ -43,7 +42,7 @@ pub fn run(s: &mut Session, env: Box<dyn AgentEnv>, stop: &StopRequest) -> Resul
             return LoopEnd::Stopped { cut, broker: false }.checkpoint(s);
         }
         if s.eval_due() {
-            s.evaluate(eval_env.as_mut(), eval_seed.take())?;
+            s.evaluate(eval_env.as_mut())?;
         }
         // DrQ-v2's order: act, update, then step the environment with the action chosen
         // before the update.
@@ -82,18 +81,18 @@ pub fn run(s: &mut Session, env: Box<dyn AgentEnv>, stop: &StopRequest) -> Resul
             // An evaluation due at this frame runs before the checkpoint, so a checkpoint holds
             // the return of the very weights it stores (`trainer export` writes it as metadata).
             if s.eval_due() {
-                s.evaluate(eval_env.as_mut(), eval_seed.take())?;
+                s.evaluate(eval_env.as_mut())?;
                 // Between episodes: no episode's frames/s includes it (the next one starts below).
                 s.take_eval_seconds();
             }
             s.checkpoint_if_due()?;
-            actor.reset(None)?;
+            actor.reset(Some(s.episode_seed(0, s.counters().global_episode)))?;
             ep_start = Instant::now();
         }
     }
     s.set_actor_rng(0, actor.rng().clone());
     // The weights are checkpointed whether or not their evaluation could run.
-    let final_eval = s.final_eval(eval_env.as_mut(), eval_seed);
+    let final_eval = s.final_eval(eval_env.as_mut());
     LoopEnd::Finished.checkpoint(s)?;
     final_eval
 }
