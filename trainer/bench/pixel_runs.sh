@@ -14,7 +14,9 @@
 # invocation resumes it from that checkpoint and saved replay, so runs can share a busy
 # machine in slices). Runs go one after another: on a machine with spare cores,
 # start several invocations with different SEEDS. Prints each run directory, then the
-# comparison table; the plot is RUNS_DIR/TASK_compare.png, the table RUNS_DIR/TASK_compare.csv.
+# comparison table; the plot is RUNS_DIR/TASK_compare.png, the table RUNS_DIR/TASK_compare.csv;
+# then `trainer report` over the seeds by critic (RUNS_DIR/TASK_report.{png,csv}, its profile
+# RUNS_DIR/TASK_report_profile.png, its Markdown table on stdout).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 runs=${1:-runs/pixels}
@@ -28,8 +30,9 @@ minutes=${SEGMENT_MINUTES:-0}
 trainer=${TRAINER:-target/release/trainer}
 mkdir -p "$runs"
 dirs=()
-for critic in $critics; do
-  for seed in $seeds; do
+# Seeds outer, critics inner: a study stopped part-way has both critics for every seed it did.
+for seed in $seeds; do
+  for critic in $critics; do
     name="${task}_${critic}_s$seed"
     [ "$actors" = 1 ] || name="${name}_a$actors"
     marker="$runs/.$name"
@@ -88,3 +91,6 @@ at_args=()
 [ -n "${AT:-}" ] && at_args=(--at "$AT")
 "$trainer" compare "${dirs[@]}" "${ref_args[@]}" "${at_args[@]}" \
   --out "$runs/${task}_compare.png" --csv "$runs/${task}_compare.csv"
+# Interval estimates over the seeds, grouped by critic, beside DrQ-v2's published seeds.
+"$trainer" report "${dirs[@]}" --group-by critic "${ref_args[@]}" \
+  --out "$runs/${task}_report.png" --csv "$runs/${task}_report.csv"
