@@ -123,6 +123,16 @@ pub enum RuntimeError {
         /// Why not.
         reason: String,
     },
+    /// A new policy version cannot replace the running one ([`crate::PolicyUpdater::offer`]).
+    #[error(
+        "policy version {version} refused: {reason}; the running policy keeps the version it has"
+    )]
+    VersionRefused {
+        /// The version offered.
+        version: u64,
+        /// Why not.
+        reason: String,
+    },
 }
 
 /// Result with [`RuntimeError`].

@@ -4,7 +4,8 @@
 //! `runtime-c` crate (`libd3rq_runtime.so`).
 //!
 //! * [`contract`]: the ONNX contract between exporter and runtime (names, metadata keys).
-//! * [`Policy`]: load, validate, act.
+//! * [`Policy`]: load, validate, act; [`PolicyUpdater`]: new versions for a running policy,
+//!   taken between two actions without allocating.
 //! * [`schedule`]: fixed-rate scheduling by absolute deadline.
 //! * [`stats`]: per-stage latency percentiles, as a table or JSON.
 //! * [`realtime`]: SCHED_FIFO priority, locked memory and CPU pinning for the loop's thread.
@@ -29,6 +30,7 @@ mod policy;
 pub mod realtime;
 pub mod schedule;
 pub mod stats;
+mod swap;
 
 pub use contract::{ElemType, ObsKind, PolicyMetadata};
 /// How the convolution kernels block an output row into register blocks of pixels (the
@@ -41,3 +43,4 @@ pub use policy::{
     EngineChoice, LoadOptions, Obs, Policy, PolicyInfo, PolicyModel, WeightPrecision,
     BF16_TOLERANCE,
 };
+pub use swap::PolicyUpdater;

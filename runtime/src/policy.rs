@@ -11,6 +11,7 @@ use crate::engine::{
 };
 use crate::error::{Result, RuntimeError};
 use crate::model_file::{self, format_dims, ModelFile};
+use crate::swap::{Mailbox, Offered, PolicyUpdater};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use tract_onnx::prelude::TypedSimpleState;
@@ -212,7 +213,7 @@ impl<'a, const N: usize> From<&'a [f32; N]> for Obs<'a> {
     }
 }
 
-enum State {
+pub(crate) enum State {
     /// The native program's buffers; `actions` gathers each observation's action when a
     /// call holds several (empty for a batch of one).
     Native { bufs: Buffers, actions: Vec<f32> },
@@ -236,6 +237,10 @@ pub struct Policy {
     state: State,
     /// Threads that compute each observation together ([`Policy::set_intra_threads`]).
     team: Option<Team>,
+    /// The version it acts with ([`Policy::version`]).
+    version: u64,
+    /// Where offered versions wait, once [`Policy::updater`] made one.
+    mailbox: Option<Arc<Mailbox>>,
 }
 
 impl std::fmt::Debug for Policy {
@@ -323,6 +328,55 @@ impl Policy {
         self.team.as_ref().map_or(1, Team::threads)
     }
 
+    /// The version this policy acts with: 0 as loaded (or what [`Policy::set_version`] set),
+    /// then each version it takes from its [`PolicyUpdater`].
+    pub fn version(&self) -> u64 {
+        self.version
+    }
+
+    /// Names the version this policy is (a learner's version number, say), before it runs.
+    pub fn set_version(&mut self, version: u64) {
+        self.version = version;
+        if let Some(mailbox) = &self.mailbox {
+            mailbox.set_running(version);
+        }
+    }
+
+    /// A handle through which other threads offer this policy new versions
+    /// ([`PolicyUpdater::offer`]); each [`Policy::act`] first takes the newest one offered.
+    /// Every updater of one policy feeds the same mailbox.
+    pub fn updater(&mut self) -> PolicyUpdater {
+        let (updater, mailbox) = match &self.mailbox {
+            Some(mailbox) => (PolicyUpdater::of(mailbox), Arc::clone(mailbox)),
+            None => PolicyUpdater::new(self.info(), self.version),
+        };
+        self.mailbox = Some(mailbox);
+        updater
+    }
+
+    /// Takes the newest offered version, if one waits: two moves and two atomic operations.
+    fn take_offered(&mut self) {
+        let Some(mailbox) = self.mailbox.take() else {
+            return;
+        };
+        if let Some(mut offered) = mailbox.take() {
+            std::mem::swap(&mut self.model, &mut offered.model);
+            std::mem::swap(&mut self.state, &mut offered.state);
+            std::mem::swap(&mut self.version, &mut offered.version);
+            mailbox.retire(offered, self.version);
+        }
+        self.mailbox = Some(mailbox);
+    }
+
+    /// This policy's model and working memory as a version to offer another policy.
+    pub(crate) fn into_offered(self, version: u64) -> Offered {
+        Offered {
+            model: self.model,
+            state: self.state,
+            version,
+        }
+    }
+
     /// Computes the action for one observation (or, loaded with a batch of N, the N actions
     /// of N observations given one after another).
     ///
@@ -331,6 +385,7 @@ impl Policy {
     /// On the native engine this allocates nothing. Errors on a wrong size or type, a
     /// non-finite float observation, or a non-finite action.
     pub fn act<'a>(&mut self, obs: impl Into<Obs<'a>>) -> Result<&[f32]> {
+        self.take_offered();
         let out = self.act_unchecked(obs.into())?;
         if let Some((index, &value)) = out.iter().enumerate().find(|(_, x)| !x.is_finite()) {
             return Err(RuntimeError::NonFiniteAction { index, value });
@@ -866,6 +921,8 @@ impl PolicyModel {
             model: Arc::clone(self),
             state,
             team: None,
+            version: 0,
+            mailbox: None,
         })
     }
 

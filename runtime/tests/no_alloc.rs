@@ -1,6 +1,7 @@
 //! `Policy::act` allocates nothing on the native engine: a counting global allocator (this
 //! test binary's own) sees no allocation during many calls, on the uint8 and float models,
-//! and sees the ones tract makes, so the counter is known to work.
+//! nor in the call that takes a new version from its updater, and sees the ones tract makes,
+//! so the counter is known to work.
 
 mod common;
 
@@ -70,6 +71,24 @@ fn act_allocates_nothing_on_the_native_engine() {
             "{}: {n} allocations in 50 act() calls",
             r.model.display()
         );
+
+        // Nor an action that takes a new version (compiled and offered off the count, as a
+        // loader thread would), nor the ones after it.
+        let updater = policy.updater();
+        updater.offer(Policy::load(&r.model).unwrap(), 1).unwrap();
+        let n = allocations_during(|| {
+            for i in 0..10 {
+                std::hint::black_box(policy.act(r.obs(i % r.obs_count)).unwrap());
+            }
+        });
+        assert_eq!(policy.version(), 1);
+        assert_eq!(
+            n,
+            0,
+            "{}: {n} allocations in the action that swapped versions and the 9 after",
+            r.model.display()
+        );
+        updater.collect();
 
         // Refusals allocate only their error message, and do not disturb later calls.
         let short = vec![0u8; 10];
