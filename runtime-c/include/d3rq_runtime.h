@@ -31,6 +31,13 @@
  */
 typedef struct D3rqPolicy D3rqPolicy;
 
+/*
+ Offers new versions to one running policy. Opaque to C. Unlike a policy handle, an
+ updater may be used from any thread, by several at once; free it with
+ `d3rq_updater_free` (before or after its policy).
+ */
+typedef struct D3rqUpdater D3rqUpdater;
+
 #ifdef __cplusplus
 extern "C" {
 #endif // __cplusplus
@@ -144,6 +151,81 @@ int32_t d3rq_policy_act_f32(struct D3rqPolicy *policy,
  `policy` is NULL or a live handle used by no other thread meanwhile.
  */
 int32_t d3rq_policy_set_intra_threads(struct D3rqPolicy *policy, size_t threads);
+
+/*
+ The version `policy` acts with: 0 as loaded, then each version it took from an updater
+ (0 if `policy` is NULL).
+
+ # Safety
+ `policy` is NULL or a live handle used by no other thread meanwhile.
+ */
+uint64_t d3rq_policy_version(const struct D3rqPolicy *policy);
+
+/*
+ An updater for `policy`: versions offered through it are loaded, checked against the
+ running policy's input, output, task, frame stack and action repeat, and run once on the
+ offering thread; the policy takes the newest at its next `d3rq_policy_act_*` call (no
+ allocation, lock or system call there). Returns NULL on failure.
+
+ # Safety
+ `policy` is a live handle used by no other thread meanwhile.
+ */
+struct D3rqUpdater *d3rq_policy_updater(struct D3rqPolicy *policy);
+
+/*
+ Loads the ONNX policy at `path` (`flags` as for `d3rq_policy_load_with`) and offers it as
+ version `version`. Returns 0, or -1 when it cannot be loaded or is refused (another
+ contract, its policy freed): the running policy then goes on with the version it has, and
+ `d3rq_last_error()` says why.
+
+ # Safety
+ `updater` is a live handle from `d3rq_policy_updater`; `path` a NUL-terminated string.
+ */
+int32_t d3rq_updater_offer_file(const struct D3rqUpdater *updater,
+                                const char *path,
+                                uint64_t version,
+                                uint32_t flags);
+
+/*
+ `d3rq_updater_offer_file` for an ONNX policy of `len` bytes at `bytes` (a version a
+ learner published), `name` (NULL: "policy version N") standing for its path in errors.
+ The bytes are not kept.
+
+ # Safety
+ `updater` is a live handle from `d3rq_policy_updater`; `bytes` points to `len` readable
+ bytes; `name` is NULL or a NUL-terminated string.
+ */
+int32_t d3rq_updater_offer_bytes(const struct D3rqUpdater *updater,
+                                 const uint8_t *bytes,
+                                 size_t len,
+                                 const char *name,
+                                 uint64_t version,
+                                 uint32_t flags);
+
+/*
+ The version the updater's policy acts with (0 if `updater` is NULL).
+
+ # Safety
+ `updater` is NULL or a live handle from `d3rq_policy_updater`.
+ */
+uint64_t d3rq_updater_running_version(const struct D3rqUpdater *updater);
+
+/*
+ Frees, on the calling thread, the version the policy last replaced (each offer does this
+ first; a loader that offers rarely may call this after the policy took a version).
+
+ # Safety
+ `updater` is NULL or a live handle from `d3rq_policy_updater`.
+ */
+void d3rq_updater_collect(const struct D3rqUpdater *updater);
+
+/*
+ Frees an updater from `d3rq_policy_updater` (NULL is ignored). Its policy acts on.
+
+ # Safety
+ `updater` is NULL or a live handle, not used afterwards.
+ */
+void d3rq_updater_free(struct D3rqUpdater *updater);
 
 /*
  Frees a policy from `d3rq_policy_load` (NULL is ignored).

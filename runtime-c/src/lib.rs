@@ -1,6 +1,6 @@
 //! The C library of d3rq's policy runtime (`libd3rq_runtime.so`): load a policy (from a file
-//! or from bytes in memory), act,
-//! free, read the last error. Declared in `runtime-c/include/d3rq_runtime.h` (generated from
+//! or from bytes in memory), act, offer it new versions from another thread (taken between
+//! two actions), free, read the last error. Declared in `runtime-c/include/d3rq_runtime.h` (generated from
 //! this file by cbindgen; the `c_header_is_current` test fails when they drift apart). Rust
 //! programs use the `runtime` crate directly.
 //!
@@ -8,7 +8,7 @@
 //! Functions that fail return NULL or a negative code and leave a message for
 //! [`d3rq_last_error`] on the calling thread.
 
-use runtime::{LoadOptions, Policy, WeightPrecision};
+use runtime::{LoadOptions, Policy, PolicyUpdater, WeightPrecision};
 use std::cell::RefCell;
 use std::ffi::{c_char, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -326,6 +326,147 @@ pub unsafe extern "C" fn d3rq_policy_set_intra_threads(
             .map_err(|e| e.to_string())?;
         Ok(D3RQ_OK)
     })
+}
+
+/// The version `policy` acts with: 0 as loaded, then each version it took from an updater
+/// (0 if `policy` is NULL).
+///
+/// # Safety
+/// `policy` is NULL or a live handle used by no other thread meanwhile.
+#[no_mangle]
+pub unsafe extern "C" fn d3rq_policy_version(policy: *const D3rqPolicy) -> u64 {
+    // SAFETY: NULL or live, per the contract.
+    unsafe { policy.as_ref() }.map_or(0, |p| p.policy.version())
+}
+
+/// Offers new versions to one running policy. Opaque to C. Unlike a policy handle, an
+/// updater may be used from any thread, by several at once; free it with
+/// `d3rq_updater_free` (before or after its policy).
+pub struct D3rqUpdater {
+    updater: PolicyUpdater,
+    /// The running policy's task: versions of another task are refused at load.
+    task: Option<String>,
+}
+
+/// An updater for `policy`: versions offered through it are loaded, checked against the
+/// running policy's input, output, task, frame stack and action repeat, and run once on the
+/// offering thread; the policy takes the newest at its next `d3rq_policy_act_*` call (no
+/// allocation, lock or system call there). Returns NULL on failure.
+///
+/// # Safety
+/// `policy` is a live handle used by no other thread meanwhile.
+#[no_mangle]
+pub unsafe extern "C" fn d3rq_policy_updater(policy: *mut D3rqPolicy) -> *mut D3rqUpdater {
+    guard(std::ptr::null_mut(), || {
+        // SAFETY: live and not used by another thread, per the contract.
+        let p = unsafe { policy.as_mut() }.ok_or("policy is NULL")?;
+        let task = p.policy.info().task.clone();
+        let updater = p.policy.updater();
+        Ok(Box::into_raw(Box::new(D3rqUpdater { updater, task })))
+    })
+}
+
+/// Loads the ONNX policy at `path` (`flags` as for `d3rq_policy_load_with`) and offers it as
+/// version `version`. Returns 0, or -1 when it cannot be loaded or is refused (another
+/// contract, its policy freed): the running policy then goes on with the version it has, and
+/// `d3rq_last_error()` says why.
+///
+/// # Safety
+/// `updater` is a live handle from `d3rq_policy_updater`; `path` a NUL-terminated string.
+#[no_mangle]
+pub unsafe extern "C" fn d3rq_updater_offer_file(
+    updater: *const D3rqUpdater,
+    path: *const c_char,
+    version: u64,
+    flags: u32,
+) -> i32 {
+    guard(D3RQ_ERROR, || {
+        // SAFETY: live, per the contract.
+        let u = unsafe { updater.as_ref() }.ok_or("updater is NULL")?;
+        // SAFETY: forwarded from this function's contract.
+        let path = unsafe { opt_str(path, "path") }?.ok_or("path is NULL")?;
+        let opts = load_options(u.task.as_deref(), flags)?;
+        let policy = Policy::load_with(path, &opts).map_err(|e| {
+            format!("policy version {version} not loaded: {e}; the running policy keeps the version it has")
+        })?;
+        u.updater
+            .offer(policy, version)
+            .map_err(|e| e.to_string())?;
+        Ok(D3RQ_OK)
+    })
+}
+
+/// `d3rq_updater_offer_file` for an ONNX policy of `len` bytes at `bytes` (a version a
+/// learner published), `name` (NULL: "policy version N") standing for its path in errors.
+/// The bytes are not kept.
+///
+/// # Safety
+/// `updater` is a live handle from `d3rq_policy_updater`; `bytes` points to `len` readable
+/// bytes; `name` is NULL or a NUL-terminated string.
+#[no_mangle]
+pub unsafe extern "C" fn d3rq_updater_offer_bytes(
+    updater: *const D3rqUpdater,
+    bytes: *const u8,
+    len: usize,
+    name: *const c_char,
+    version: u64,
+    flags: u32,
+) -> i32 {
+    guard(D3RQ_ERROR, || {
+        // SAFETY: live, per the contract.
+        let u = unsafe { updater.as_ref() }.ok_or("updater is NULL")?;
+        if bytes.is_null() {
+            return Err("bytes is NULL".into());
+        }
+        // SAFETY: the caller guarantees `len` readable bytes at `bytes`, not NULL (checked).
+        let bytes = unsafe { std::slice::from_raw_parts(bytes, len) };
+        // SAFETY: forwarded from this function's contract.
+        let name = unsafe { opt_str(name, "name") }?
+            .map_or_else(|| format!("policy version {version}"), str::to_string);
+        let opts = load_options(u.task.as_deref(), flags)?;
+        let policy = Policy::load_bytes(bytes, &name, &opts).map_err(|e| {
+            format!("policy version {version} not loaded: {e}; the running policy keeps the version it has")
+        })?;
+        u.updater
+            .offer(policy, version)
+            .map_err(|e| e.to_string())?;
+        Ok(D3RQ_OK)
+    })
+}
+
+/// The version the updater's policy acts with (0 if `updater` is NULL).
+///
+/// # Safety
+/// `updater` is NULL or a live handle from `d3rq_policy_updater`.
+#[no_mangle]
+pub unsafe extern "C" fn d3rq_updater_running_version(updater: *const D3rqUpdater) -> u64 {
+    // SAFETY: NULL or live, per the contract.
+    unsafe { updater.as_ref() }.map_or(0, |u| u.updater.running_version())
+}
+
+/// Frees, on the calling thread, the version the policy last replaced (each offer does this
+/// first; a loader that offers rarely may call this after the policy took a version).
+///
+/// # Safety
+/// `updater` is NULL or a live handle from `d3rq_policy_updater`.
+#[no_mangle]
+pub unsafe extern "C" fn d3rq_updater_collect(updater: *const D3rqUpdater) {
+    // SAFETY: NULL or live, per the contract.
+    if let Some(u) = unsafe { updater.as_ref() } {
+        u.updater.collect();
+    }
+}
+
+/// Frees an updater from `d3rq_policy_updater` (NULL is ignored). Its policy acts on.
+///
+/// # Safety
+/// `updater` is NULL or a live handle, not used afterwards.
+#[no_mangle]
+pub unsafe extern "C" fn d3rq_updater_free(updater: *mut D3rqUpdater) {
+    if !updater.is_null() {
+        // SAFETY: the handle came from `Box::into_raw` in `d3rq_policy_updater`, freed once.
+        drop(unsafe { Box::from_raw(updater) });
+    }
 }
 
 /// Frees a policy from `d3rq_policy_load` (NULL is ignored).

@@ -57,28 +57,29 @@ fn cdylib() -> PathBuf {
     );
 }
 
-fn compile_c(out: &Path) -> PathBuf {
+/// Compiles `examples/c/{name}.c` against the header and the cdylib into `out/{name}`.
+fn compile_c(out: &Path, name: &str, extra: &[&str]) -> PathBuf {
     let lib = cdylib();
-    let exe = out.join("act_reference");
+    let exe = out.join(name);
+    let source = crate_dir().join(format!("examples/c/{name}.c"));
     let status = Command::new(std::env::var("CC").unwrap_or_else(|_| "cc".into()))
         .arg("-std=c11")
+        .arg("-D_POSIX_C_SOURCE=200809L")
         .arg("-Wall")
         .arg("-Werror")
         .arg("-O2")
         .arg("-I")
         .arg(crate_dir().join("include"))
-        .arg(crate_dir().join("examples/c/act_reference.c"))
+        .arg(&source)
         .arg(&lib)
         .arg(format!("-Wl,-rpath,{}", lib.parent().unwrap().display()))
+        .args(extra)
         .arg("-lm")
         .arg("-o")
         .arg(&exe)
         .status()
         .expect("run the C compiler (cc)");
-    assert!(
-        status.success(),
-        "compiling examples/c/act_reference.c failed"
-    );
+    assert!(status.success(), "compiling {} failed", source.display());
     exe
 }
 
@@ -86,7 +87,7 @@ fn compile_c(out: &Path) -> PathBuf {
 fn c_program_reproduces_onnxruntime() {
     let tmp = std::env::temp_dir().join(format!("d3rq-c-abi-{}", std::process::id()));
     std::fs::create_dir_all(&tmp).unwrap();
-    let exe = compile_c(&tmp);
+    let exe = compile_c(&tmp, "act_reference", &[]);
     let huge = tmp.join("huge.onnx");
     std::fs::write(&huge, huge_input_model()).unwrap();
     let dir = common::reference_dir();
@@ -328,4 +329,39 @@ fn a_policy_loads_from_bytes_in_memory_and_acts_as_from_its_file() {
         assert!(flags.is_null());
         assert!(error().contains("unknown load flags 0x6"), "{}", error());
     }
+}
+
+#[test]
+fn a_c_control_loop_takes_a_version_offered_from_a_loader_thread() {
+    use common::onnx::{state_metadata, state_policy, write};
+    let dir = common::onnx::scratch("c-abi-versions");
+    let exe = compile_c(&dir, "swap_versions", &["-pthread"]);
+    let model = |s: usize, w: f32| {
+        state_policy(s, 2, w, Some(&state_metadata("cartpole_balance", s, 2)), s)
+    };
+    let running = write(&dir, "running.onnx", &model(5, 0.5));
+    let next = write(&dir, "next.onnx", &model(5, -0.3));
+    let other = write(&dir, "other.onnx", &model(6, 0.5));
+    let out = Command::new(&exe)
+        .args([&running, &next, &other])
+        .output()
+        .expect("run the C program");
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    assert!(stdout.starts_with("ok: version 2 taken"), "{stdout}");
+    // The program's checks can fail: the same file as "next" leaves nothing to tell apart, but
+    // a refused offer must be reported (the same contract as the running one is not refused).
+    let not_refused = Command::new(&exe)
+        .args([&running, &next, &next])
+        .output()
+        .unwrap();
+    assert_eq!(not_refused.status.code(), Some(1));
+    assert!(
+        String::from_utf8_lossy(&not_refused.stderr).contains("was not refused"),
+        "{}",
+        String::from_utf8_lossy(&not_refused.stderr)
+    );
 }
