@@ -33,6 +33,8 @@ struct Contract {
     task: Option<String>,
     frame_stack: Option<u32>,
     action_repeat: Option<u32>,
+    /// The task's action bounds the policy's [-1, 1] maps to, from its metadata.
+    action_bounds: Option<(Vec<f32>, Vec<f32>)>,
 }
 
 impl Contract {
@@ -45,6 +47,10 @@ impl Contract {
             task: info.task.clone(),
             frame_stack: info.metadata.as_ref().map(|m| m.frame_stack),
             action_repeat: info.metadata.as_ref().map(|m| m.action_repeat),
+            action_bounds: info
+                .metadata
+                .as_ref()
+                .map(|m| (m.action_low.clone(), m.action_high.clone())),
         }
     }
 
@@ -82,6 +88,14 @@ impl Contract {
                 if a != b {
                     diff.push(format!("its {what} is {b}, the running policy's {a}"));
                 }
+            }
+        }
+        if let (Some(a), Some(b)) = (&self.action_bounds, &new.action_bounds) {
+            if a != b {
+                diff.push(format!(
+                    "its action bounds are {:?}..{:?}, the running policy's {:?}..{:?}",
+                    b.0, b.1, a.0, a.1
+                ));
             }
         }
         (!diff.is_empty()).then(|| diff.join("; "))
@@ -189,7 +203,7 @@ impl PolicyUpdater {
     /// Offers `policy` as version `version`: the running policy takes it at its next
     /// [`Policy::act`]. Refused, with the reason, when its contract differs from the running
     /// policy's (input type or shape, action dimensions, observation kind, task, frame stack,
-    /// action repeat), when its first action on a zero observation fails, or when the policy
+    /// action repeat, action bounds), when its first action on a zero observation fails, or when the policy
     /// it was for is gone; the running policy then goes on with the version it has. The
     /// offered policy's first action is computed here, so its first tick does nothing for
     /// the first time; its own intra-op threads, if any, are not used (the running policy

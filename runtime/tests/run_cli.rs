@@ -146,7 +146,7 @@ fn a_trace_has_one_row_per_tick_with_its_timings() {
     let mut lines = text.lines();
     assert_eq!(
         lines.next(),
-        Some("episode,tick,work_us,infer_us,lateness_us,overrun,skipped")
+        Some("episode,tick,work_us,infer_us,lateness_us,overrun,skipped,version")
     );
     let rows: Vec<Vec<f64>> = lines
         .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
@@ -157,7 +157,7 @@ fn a_trace_has_one_row_per_tick_with_its_timings() {
     let misses: f64 = rows.iter().map(|r| r[5]).sum();
     assert_eq!(misses as u64, report["deadline_misses"].as_u64().unwrap());
     for (i, r) in rows.iter().enumerate() {
-        assert_eq!(r.len(), 7);
+        assert_eq!(r.len(), 8);
         assert_eq!(r[1] as usize, i, "tick column counts the ticks");
         assert!(r[3] <= r[2], "inference is part of the tick's work: {r:?}");
     }
@@ -207,4 +207,77 @@ fn rt_options_are_checked_before_the_run() {
     let out = run(&["--model", m, "--fast", "--rt-priority", "10"]);
     assert!(!out.status.success(), "--rt-priority needs --rt");
     assert!(String::from_utf8_lossy(&out.stderr).contains("--rt"));
+}
+
+/// `--watch`: a model file replaced during the run (atomically, by rename) becomes version 1
+/// between two ticks; a replacement with another input is reported and not taken.
+#[test]
+fn a_replaced_model_file_is_taken_between_two_ticks_and_a_mismatched_one_is_not() {
+    use common::onnx::{scratch, state_metadata, state_policy, write};
+    let dir = scratch("run-watch");
+    let version = |s: usize, w: f32| {
+        state_policy(s, 1, w, Some(&state_metadata("cartpole_swingup", s, 1)), s)
+    };
+    let model = write(&dir, "policy.onnx", &version(5, 0.5));
+    let trace = dir.join("trace.csv");
+    // 125 ticks per episode (action repeat 8) at 40 Hz: ≈ 9.4 s for three episodes.
+    let child = Command::new(env!("CARGO_BIN_EXE_runtime"))
+        .args([
+            "run",
+            "--model",
+            model.to_str().unwrap(),
+            "--watch",
+            "--hz",
+            "40",
+        ])
+        .args([
+            "--episodes",
+            "3",
+            "--json",
+            "--trace",
+            trace.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let replace = |name: &str, m: &tract_onnx::pb::ModelProto| {
+        let staged = write(&dir, name, m);
+        std::fs::rename(staged, &model).unwrap();
+    };
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    replace("next.onnx", &version(5, -0.5));
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    replace("other.onnx", &version(6, 0.5));
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("replaced; offered as version 1"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("not taken")
+            && stderr.contains("policy version 2 refused: its input is f32[1, 6]"),
+        "{stderr}"
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["first_version"], 0);
+    assert_eq!(report["last_version"], 1);
+    assert_eq!(report["versions_taken"], 1);
+    // The trace's version column: 0 up to one tick, 1 from the next tick to the end.
+    let text = std::fs::read_to_string(&trace).unwrap();
+    let versions: Vec<u64> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.rsplit(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(versions.len(), 375);
+    let switch = versions
+        .iter()
+        .position(|&v| v == 1)
+        .expect("version 1 taken");
+    assert!(switch > 0, "version 0 ran first");
+    assert!(versions[..switch].iter().all(|&v| v == 0));
+    assert!(versions[switch..].iter().all(|&v| v == 1), "{versions:?}");
 }

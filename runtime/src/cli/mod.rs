@@ -5,6 +5,8 @@ pub mod infer;
 pub mod profile;
 #[cfg(feature = "sim")]
 pub mod run;
+#[cfg(feature = "sim")]
+pub mod watch;
 
 use anyhow::Context;
 use clap::{Args as ClapArgs, ValueEnum};

@@ -6,6 +6,7 @@
 //! steps). Ticks are due at `start + k·period` with period = control timestep × action repeat
 //! (the rate the policy was trained to act at), unless `--hz` or `--fast` says otherwise. At
 //! the end: episode returns, per-stage latency percentiles, wake-up jitter and deadline misses.
+//! With `--watch`, a replaced model file becomes the next policy version between two ticks.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -21,6 +22,7 @@ use runtime::stats::{LatencyRecorder, LoopReport};
 use runtime::{ElemType, ObsKind, Policy};
 use serde::Serialize;
 
+use super::watch::FileWatch;
 use super::ModelArgs;
 
 /// Arguments of `runtime run`.
@@ -78,9 +80,15 @@ pub struct Args {
     #[arg(long)]
     action_repeat: Option<usize>,
     /// Write one CSV row per tick (episode, tick, work, inference, wake-up lateness, overrun,
-    /// skipped deadlines; times in µs) for plotting a soak run.
+    /// skipped deadlines, policy version; times in µs) for plotting a soak run.
     #[arg(long)]
     trace: Option<PathBuf>,
+    /// Take the model file again whenever it is replaced (`mv new.onnx MODEL` replaces it
+    /// atomically): loaded beside the loop and taken between two ticks, as versions 1, 2, …
+    /// (the file as started is version 0). A replacement that cannot be loaded or has
+    /// another contract is reported and the loop keeps its version.
+    #[arg(long)]
+    watch: bool,
 }
 
 /// The simulated task, seen the way the policy sees it.
@@ -107,6 +115,10 @@ struct Output {
     intra_threads: usize,
     /// How the dense layers' weights are stored (`f32`, `bf16`).
     dense_weights: &'static str,
+    /// The policy version of the first tick and of the last, and how many times it changed.
+    first_version: u64,
+    last_version: u64,
+    versions_taken: u64,
     #[serde(flatten)]
     report: LoopReport,
 }
@@ -311,6 +323,14 @@ pub fn run(args: Args) -> Result<()> {
         .map(|_| Vec::<TraceRow>::with_capacity(total_ticks));
     let mut returns = Vec::with_capacity(args.episodes);
     let mut action = vec![0f32; action_len];
+    // Before the real-time settings: the watching thread must not inherit SCHED_FIFO.
+    let _watch = if args.watch {
+        Some(FileWatch::start(args.model.clone(), policy.updater()).context("--watch")?)
+    } else {
+        None
+    };
+    let first_version = policy.version();
+    let mut versions_taken = 0u64;
     // Last, once every buffer of the loop exists: locking memory earlier would also lock what
     // loading allocated and freed.
     let applied = realtime::apply(&RealtimeOptions {
@@ -322,6 +342,7 @@ pub fn run(args: Args) -> Result<()> {
     // After the real-time settings: the team's threads take the loop thread's priority.
     policy.set_intra_threads(args.intra_threads)?;
     let mut scheduler = FixedRateScheduler::new(MonotonicClock::new(), period, DEFAULT_SPIN);
+    let mut last_version = first_version;
     for episode in 0..args.episodes {
         let seed = (episode == 0).then_some(args.seed);
         match &mut plant {
@@ -370,6 +391,11 @@ pub fn run(args: Args) -> Result<()> {
             };
             action.copy_from_slice(out);
             let infer_time = t.elapsed();
+            let version = policy.version();
+            if version != last_version {
+                versions_taken += 1;
+                last_version = version;
+            }
             stages.infer.record(infer_time);
             // Actuate: the physics of one agent step.
             let t = Instant::now();
@@ -402,6 +428,7 @@ pub fn run(args: Args) -> Result<()> {
                     lateness: tick.lateness,
                     overrun: tick.overrun,
                     skipped: tick.skipped,
+                    version,
                 });
             }
             if last {
@@ -445,6 +472,9 @@ pub fn run(args: Args) -> Result<()> {
             realtime: applied,
             intra_threads: args.intra_threads,
             dense_weights: info.dense_weights.name(),
+            first_version,
+            last_version,
+            versions_taken,
             report,
         };
         println!("{}", serde_json::to_string(&out)?);
@@ -461,7 +491,10 @@ pub fn run(args: Args) -> Result<()> {
         println!("  mean return {mean_return:.1}");
         println!("  real-time settings: {}", applied.describe());
         println!("  threads per observation: {}", args.intra_threads);
-        println!("  dense weights: {}\n", info.dense_weights.name());
+        println!("  dense weights: {}", info.dense_weights.name());
+        println!(
+            "  policy version: {first_version} at the first tick, {last_version} at the last ({versions_taken} taken)\n"
+        );
         print!("{}", report.to_table());
     }
     // The files last: the returns and the table above are printed even if writing fails.
@@ -514,6 +547,8 @@ struct TraceRow {
     lateness: Duration,
     overrun: bool,
     skipped: u64,
+    /// The policy version that computed the tick's action.
+    version: u64,
 }
 
 /// Writes the trace as CSV, times in µs.
@@ -523,19 +558,20 @@ fn write_trace(file: std::fs::File, rows: &[TraceRow]) -> std::io::Result<()> {
     let mut w = std::io::BufWriter::new(file);
     writeln!(
         w,
-        "episode,tick,work_us,infer_us,lateness_us,overrun,skipped"
+        "episode,tick,work_us,infer_us,lateness_us,overrun,skipped,version"
     )?;
     for r in rows {
         writeln!(
             w,
-            "{},{},{:.1},{:.1},{:.1},{},{}",
+            "{},{},{:.1},{:.1},{:.1},{},{},{}",
             r.episode,
             r.tick,
             us(r.work),
             us(r.infer),
             us(r.lateness),
             u8::from(r.overrun),
-            r.skipped
+            r.skipped,
+            r.version
         )?;
     }
     w.flush()
