@@ -386,13 +386,7 @@ pub unsafe extern "C" fn d3rq_updater_offer_file(
         // SAFETY: forwarded from this function's contract.
         let path = unsafe { opt_str(path, "path") }?.ok_or("path is NULL")?;
         let opts = load_options(u.task.as_deref(), flags)?;
-        let policy = Policy::load_with(path, &opts).map_err(|e| {
-            format!("policy version {version} not loaded: {e}; the running policy keeps the version it has")
-        })?;
-        u.updater
-            .offer(policy, version)
-            .map_err(|e| e.to_string())?;
-        Ok(D3RQ_OK)
+        offer(u, Policy::load_with(path, &opts), version)
     })
 }
 
@@ -424,14 +418,21 @@ pub unsafe extern "C" fn d3rq_updater_offer_bytes(
         let name = unsafe { opt_str(name, "name") }?
             .map_or_else(|| format!("policy version {version}"), str::to_string);
         let opts = load_options(u.task.as_deref(), flags)?;
-        let policy = Policy::load_bytes(bytes, &name, &opts).map_err(|e| {
-            format!("policy version {version} not loaded: {e}; the running policy keeps the version it has")
-        })?;
-        u.updater
-            .offer(policy, version)
-            .map_err(|e| e.to_string())?;
-        Ok(D3RQ_OK)
+        offer(u, Policy::load_bytes(bytes, &name, &opts), version)
     })
+}
+
+/// Offers `loaded` as `version` through `u`, or says why not.
+fn offer(u: &D3rqUpdater, loaded: runtime::Result<Policy>, version: u64) -> Result<i32, String> {
+    let policy = loaded.map_err(|e| {
+        format!(
+            "policy version {version} not loaded: {e}; the running policy keeps the version it has"
+        )
+    })?;
+    u.updater
+        .offer(policy, version)
+        .map_err(|e| e.to_string())?;
+    Ok(D3RQ_OK)
 }
 
 /// The version the updater's policy acts with (0 if `updater` is NULL).

@@ -290,6 +290,24 @@ fn work_line(work: &UpdateWork, ms: f64, peak_f32: f64, peak_bf16: f64, device: 
     )
 }
 
+/// One table of timed layers, each against the f32 matmul peak.
+fn print_layers<'a>(title: &str, rows: impl Iterator<Item = &'a Row>, peak_f32: f64) {
+    println!(
+        "\n| {title} | ms (median) | GFLOP | GFLOP/s | of f32 matmul peak |\n|---|---|---|---|---|"
+    );
+    for r in rows {
+        let g = gflops(r).unwrap_or(f64::NAN);
+        println!(
+            "| {} | {:.1} | {:.2} | {:.0} | {:.0} % |",
+            r.name,
+            r.ms,
+            r.gflop.unwrap_or(f64::NAN),
+            g,
+            100.0 * g / peak_f32
+        );
+    }
+}
+
 fn gflops(r: &Row) -> Option<f64> {
     r.gflop.map(|g| g / (r.ms / 1e3))
 }
@@ -392,31 +410,17 @@ pub fn run(args: ProfileArgs) -> Result<()> {
     } else {
         ""
     };
-    println!("\n| layer, alone at the update's shapes{kernels} | ms (median) | GFLOP | GFLOP/s | of f32 matmul peak |\n|---|---|---|---|---|");
-    for r in rows.iter().filter(|r| r.table == "layer") {
-        let g = gflops(r).unwrap_or(f64::NAN);
-        println!(
-            "| {} | {:.1} | {:.2} | {:.0} | {:.0} % |",
-            r.name,
-            r.ms,
-            r.gflop.unwrap_or(f64::NAN),
-            g,
-            100.0 * g / peak_f32
-        );
-    }
+    print_layers(
+        &format!("layer, alone at the update's shapes{kernels}"),
+        rows.iter().filter(|r| r.table == "layer"),
+        peak_f32,
+    );
     if rows.iter().any(|r| r.table == "native") {
-        println!("\n| layer alone on the native kernels (what the update ran) | ms (median) | GFLOP | GFLOP/s | of f32 matmul peak |\n|---|---|---|---|---|");
-        for r in rows.iter().filter(|r| r.table == "native") {
-            let g = gflops(r).unwrap_or(f64::NAN);
-            println!(
-                "| {} | {:.1} | {:.2} | {:.0} | {:.0} % |",
-                r.name,
-                r.ms,
-                r.gflop.unwrap_or(f64::NAN),
-                g,
-                100.0 * g / peak_f32
-            );
-        }
+        print_layers(
+            "layer alone on the native kernels (what the update ran)",
+            rows.iter().filter(|r| r.table == "native"),
+            peak_f32,
+        );
     }
     println!("\n| this CPU's peak (libtorch, same run) | ms (median) | GFLOP/s |\n|---|---|---|");
     for r in rows.iter().filter(|r| r.table == "peak") {
