@@ -4,17 +4,18 @@
 //!
 //! Rooms: [`config`] (layered TOML), [`obs_shape`] (what one observation is), [`env`] (the
 //! environments a run acts in, actor processes' env workers), [`nets`] (encoder, actor, critic),
-//! [`distributional`] (support, C51 projection, losses), [`agent`] (update step), [`optim`] (Adam
+//! `distributional` (support, C51 projection, losses), [`agent`] (update step), `optim` (Adam
 //! with visible state), [`augment`] (random shift), [`replay`] (frame store, sampling, prefetch
-//! thread), [`memory`] (the process allocator, tuned for the update), [`schedule`] (σ schedules),
+//! thread), `memory` (the process allocator, tuned for the update), [`schedule`] (σ schedules),
 //! [`rng`] (serialisable RNG), [`device`] (CPU/CUDA, threads), [`train`] (the training loops, run
 //! logs, evaluations), [`run_dir`] (a run's directory), [`checkpoint`] and [`container`] (the
 //! checkpoint and saved-replay file format), [`csv_log`] and [`plot`] (CSV logs, PNG curves),
 //! [`export`] (ONNX export of the policy), [`compare`] (curves of several runs and a published
 //! reference), [`report`] (many runs with interval estimates, rliable's conventions), [`broker`]
 //! (remote actors through Redis), [`fsio`] and [`temp_file`] (atomic writes, temporaries that never
-//! outlive their use), [`run_lock`] (one trainer per run directory), [`binaries`] (what the
-//! `trainer` and `trainer-lab` binaries share).
+//! outlive their use), `run_lock` (one trainer per run directory), [`binaries`] (what the
+//! `trainer` and `trainer-lab` binaries share). `distributional`, `optim`, `memory` and
+//! `run_lock` are rooms of this crate only (`pub(crate)`): nothing outside it calls them.
 
 #![warn(missing_docs)]
 
@@ -30,18 +31,18 @@ pub mod config;
 pub mod container;
 pub mod csv_log;
 pub mod device;
-pub mod distributional;
+pub(crate) mod distributional;
 pub mod env;
 pub mod export;
 pub mod fsio;
-pub mod memory;
+pub(crate) mod memory;
 pub mod nets;
-pub mod optim;
+pub(crate) mod optim;
 pub mod plot;
 pub mod replay;
 pub mod report;
 pub mod run_dir;
-pub mod run_lock;
+pub(crate) mod run_lock;
 pub mod temp_file;
 pub mod train;
 

@@ -66,7 +66,8 @@ impl Adam {
         self.params.iter().map(|(n, _)| n.as_str())
     }
 
-    /// Steps taken.
+    /// Steps taken (the tests read it; checkpoints hold it with the moments).
+    #[cfg(test)]
     pub fn steps(&self) -> i64 {
         self.steps
     }
