@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use mujoco::{Camera, RenderOptions, Renderer};
+use dmc::video::TaskCamera;
 pub use runtime::ObsKind;
 
 use crate::episode::ObsRef;
@@ -50,9 +50,6 @@ pub enum EnvError {
     /// dmc failed (model, physics, rendering, bad action).
     #[error(transparent)]
     Dmc(#[from] dmc::Error),
-    /// MuJoCo failed outside dmc (the GIF renderer of a state env).
-    #[error(transparent)]
-    Mujoco(#[from] mujoco::Error),
 }
 
 impl EnvError {
@@ -147,7 +144,7 @@ pub struct StateAgentEnv {
     env: dmc::StateEnv,
     /// dmc hands the observation out only as the step's borrow; this keeps a copy.
     obs: Vec<f32>,
-    renderer: Option<(Renderer, Camera, Vec<u8>, u32)>,
+    pictures: Option<TaskCamera>,
 }
 
 impl AgentEnv for StateAgentEnv {
@@ -176,15 +173,15 @@ impl AgentEnv for StateAgentEnv {
     }
 
     fn picture(&mut self) -> Result<Option<Picture<'_>>, EnvError> {
-        match &mut self.renderer {
+        match &mut self.pictures {
             None => Ok(None),
-            Some((renderer, camera, rgb, size)) => {
-                let data = self.env.env_mut().physics_mut().data_mut();
-                renderer.render(data, *camera, rgb)?;
+            Some(camera) => {
+                let side = camera.side();
+                let rgb = camera.render(self.env.env_mut().physics_mut())?;
                 Ok(Some(Picture {
-                    rgb: rgb.as_slice(),
-                    width: *size,
-                    height: *size,
+                    rgb,
+                    width: side,
+                    height: side,
                 }))
             }
         }
@@ -226,20 +223,13 @@ pub fn make_env(spec: &EnvSpec, pictures: bool) -> Result<Box<dyn AgentEnv>, Env
         }),
         ObsKind::State => {
             let env = dmc::StateEnv::new(def, &dir, spec.action_repeat)?;
-            let renderer = if pictures {
-                let size = 84;
-                let r = Renderer::new(env.env().physics().model(), RenderOptions::new(size, size))?;
-                Some((
-                    r,
-                    Camera::Fixed(def.pixel_camera),
-                    vec![0u8; (size * size * 3) as usize],
-                    size,
-                ))
+            let pictures = if pictures {
+                Some(TaskCamera::new(env.env(), 84)?)
             } else {
                 None
             };
             let obs = vec![0.0; env.observation_len()];
-            Box::new(StateAgentEnv { env, obs, renderer })
+            Box::new(StateAgentEnv { env, obs, pictures })
         }
     })
 }

@@ -119,3 +119,60 @@ impl GifRecorder {
         Ok(())
     }
 }
+
+/// Pictures of a task from its pixel camera, for what renders nothing to act: a state
+/// policy's evaluation GIF (the trainer's state envs) and `runtime run --gif` of a state
+/// policy (rendered after the episode from the recorded joint positions).
+pub struct TaskCamera {
+    renderer: mujoco::Renderer,
+    camera: mujoco::Camera,
+    rgb: Vec<u8>,
+    side: u32,
+}
+
+impl TaskCamera {
+    /// A `side` × `side` view of `env`'s task from the camera its pixel observations use.
+    pub fn new(env: &crate::Env, side: u32) -> Result<TaskCamera> {
+        let renderer = mujoco::Renderer::new(
+            env.physics().model(),
+            mujoco::RenderOptions::new(side, side),
+        )?;
+        Ok(TaskCamera {
+            renderer,
+            camera: mujoco::Camera::Fixed(env.def().pixel_camera),
+            rgb: vec![0; (side * side * 3) as usize],
+            side,
+        })
+    }
+
+    /// Width and height of the pictures.
+    pub fn side(&self) -> u32 {
+        self.side
+    }
+
+    /// The picture of `physics` as it is now (RGB, row-major).
+    pub fn render(&mut self, physics: &mut crate::Physics) -> Result<&[u8]> {
+        self.renderer
+            .render(physics.data_mut(), self.camera, &mut self.rgb)?;
+        Ok(&self.rgb)
+    }
+
+    /// Renders `physics` at each of the joint positions recorded in `qpos_log` (`nq` values
+    /// each) into `gif`.
+    pub fn render_positions(
+        &mut self,
+        physics: &mut crate::Physics,
+        qpos_log: &[f64],
+        gif: &mut GifRecorder,
+    ) -> Result<()> {
+        let nq = physics.model().nq();
+        for qpos in qpos_log.chunks_exact(nq.max(1)) {
+            let data = physics.data_mut();
+            data.set_qpos(qpos)?;
+            data.forward()?;
+            self.renderer.render(data, self.camera, &mut self.rgb)?;
+            gif.push(&self.rgb);
+        }
+        Ok(())
+    }
+}

@@ -12,7 +12,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use dmc::video::GifRecorder;
+use dmc::video::{GifRecorder, TaskCamera};
 use dmc::{PixelEnv, PixelOptions, StateEnv};
 use runtime::contract::CHANNELS_PER_FRAME;
 use runtime::flags::Hertz;
@@ -437,7 +437,11 @@ pub fn run(args: Args) -> Result<()> {
         }
         returns.push(episode_return);
         if let (Plant::State { env, .. }, Some(g), 0) = (&mut plant, gif.as_mut(), episode) {
-            render_states(env, def.pixel_camera, &qpos_log, g)?;
+            TaskCamera::new(env.env(), STATE_GIF_SIDE)?.render_positions(
+                env.env_mut().physics_mut(),
+                &qpos_log,
+                g,
+            )?;
         }
     }
 
@@ -584,27 +588,3 @@ const MAX_TICKS: usize = 10_000_000;
 /// Side of the frames of a state policy's GIF (rendered offline, so larger than the 84 px a
 /// pixel policy sees; DMC models keep MuJoCo's default 640×480 offscreen buffer).
 const STATE_GIF_SIDE: u32 = 240;
-
-/// Renders the recorded joint positions (`nq` per tick) of an episode into `gif`.
-fn render_states(
-    env: &mut StateEnv,
-    camera: usize,
-    qpos_log: &[f64],
-    gif: &mut GifRecorder,
-) -> Result<()> {
-    let physics = env.env_mut().physics_mut();
-    let nq = physics.model().nq();
-    let mut renderer = mujoco::Renderer::new(
-        physics.model(),
-        mujoco::RenderOptions::new(STATE_GIF_SIDE, STATE_GIF_SIDE),
-    )?;
-    let mut frame = vec![0u8; (STATE_GIF_SIDE * STATE_GIF_SIDE * 3) as usize];
-    let data = physics.data_mut();
-    for qpos in qpos_log.chunks_exact(nq.max(1)) {
-        data.set_qpos(qpos)?;
-        data.forward()?;
-        renderer.render(data, mujoco::Camera::Fixed(camera), &mut frame)?;
-        gif.push(&frame);
-    }
-    Ok(())
-}
