@@ -61,10 +61,18 @@ impl FileWatch {
                         continue;
                     }
                     seen = now;
+                    let started = std::time::Instant::now();
                     let offered = model.load().and_then(|p| Ok(updater.offer(p, next)?));
                     match offered {
                         Ok(()) => {
-                            eprintln!("{}: replaced; offered as version {next}", path.display());
+                            let at = SystemTime::now()
+                                .duration_since(SystemTime::UNIX_EPOCH)
+                                .map_or(0.0, |d| d.as_secs_f64());
+                            eprintln!(
+                                "{}: replaced; offered as version {next} at {at:.6} (loaded and checked in {:.1} ms)",
+                                path.display(),
+                                started.elapsed().as_secs_f64() * 1e3
+                            );
                             next += 1;
                         }
                         Err(e) => eprintln!(
