@@ -11,7 +11,7 @@ use crate::engine::{
 };
 use crate::error::{Result, RuntimeError};
 use crate::model_file::{self, format_dims, ModelFile};
-use crate::swap::{Mailbox, Offered, PolicyUpdater};
+use crate::swap::{Offered, PolicySide, PolicyUpdater};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use tract_onnx::prelude::TypedSimpleState;
@@ -240,7 +240,7 @@ pub struct Policy {
     /// The version it acts with ([`Policy::version`]).
     version: u64,
     /// Where offered versions wait, once [`Policy::updater`] made one.
-    mailbox: Option<Arc<Mailbox>>,
+    swap: Option<PolicySide>,
 }
 
 impl std::fmt::Debug for Policy {
@@ -337,8 +337,8 @@ impl Policy {
     /// Names the version this policy is (a learner's version number, say), before it runs.
     pub fn set_version(&mut self, version: u64) {
         self.version = version;
-        if let Some(mailbox) = &self.mailbox {
-            mailbox.set_running(version);
+        if let Some(side) = &self.swap {
+            side.mailbox.set_running(version);
         }
     }
 
@@ -346,26 +346,26 @@ impl Policy {
     /// ([`PolicyUpdater::offer`]); each [`Policy::act`] first takes the newest one offered.
     /// Every updater of one policy feeds the same mailbox.
     pub fn updater(&mut self) -> PolicyUpdater {
-        let (updater, mailbox) = match &self.mailbox {
-            Some(mailbox) => (PolicyUpdater::of(mailbox), Arc::clone(mailbox)),
-            None => PolicyUpdater::new(self.info(), self.version),
-        };
-        self.mailbox = Some(mailbox);
+        if let Some(side) = &self.swap {
+            return PolicyUpdater::of(&side.mailbox);
+        }
+        let (updater, side) = PolicyUpdater::new(self.info(), self.version);
+        self.swap = Some(side);
         updater
     }
 
     /// Takes the newest offered version, if one waits: two moves and two atomic operations.
     fn take_offered(&mut self) {
-        let Some(mailbox) = self.mailbox.take() else {
+        let Some(side) = self.swap.take() else {
             return;
         };
-        if let Some(mut offered) = mailbox.take() {
+        if let Some(mut offered) = side.mailbox.take() {
             std::mem::swap(&mut self.model, &mut offered.model);
             std::mem::swap(&mut self.state, &mut offered.state);
             std::mem::swap(&mut self.version, &mut offered.version);
-            mailbox.retire(offered, self.version);
+            side.mailbox.retire(offered, self.version);
         }
-        self.mailbox = Some(mailbox);
+        self.swap = Some(side);
     }
 
     /// This policy's model and working memory as a version to offer another policy.
@@ -922,7 +922,7 @@ impl PolicyModel {
             state,
             team: None,
             version: 0,
-            mailbox: None,
+            swap: None,
         })
     }
 

@@ -10,7 +10,7 @@
 //! slot empty (updaters only ever empty it), so it never overwrites one still to be freed.
 
 use std::sync::atomic::{AtomicPtr, AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Weak};
 
 use crate::contract::{ElemType, ObsKind};
 use crate::error::{Result, RuntimeError};
@@ -102,6 +102,13 @@ impl Contract {
     }
 }
 
+/// The running policy's end of its mailbox: the mailbox, and the token whose weak twin tells
+/// the updaters whether the policy is still there.
+pub(crate) struct PolicySide {
+    pub(crate) mailbox: Arc<Mailbox>,
+    _alive: Arc<()>,
+}
+
 /// The two slots between the updaters and the control thread.
 pub(crate) struct Mailbox {
     /// The newest version offered and not yet taken.
@@ -111,6 +118,8 @@ pub(crate) struct Mailbox {
     /// The version the control thread runs.
     running: AtomicU64,
     contract: Contract,
+    /// Dead once the running policy is dropped.
+    policy: Weak<()>,
 }
 
 // Offered holds a `State`, which is `Send` (a `Policy` is); the slots hand it between threads.
@@ -179,18 +188,25 @@ impl std::fmt::Debug for PolicyUpdater {
 }
 
 impl PolicyUpdater {
-    pub(crate) fn new(running: &PolicyInfo, version: u64) -> (PolicyUpdater, Arc<Mailbox>) {
+    /// A mailbox for the policy `running` is (running `version`), its first updater and the
+    /// policy's end of it.
+    pub(crate) fn new(running: &PolicyInfo, version: u64) -> (PolicyUpdater, PolicySide) {
+        let alive = Arc::new(());
         let mailbox = Arc::new(Mailbox {
             pending: AtomicPtr::new(std::ptr::null_mut()),
             retired: AtomicPtr::new(std::ptr::null_mut()),
             running: AtomicU64::new(version),
             contract: Contract::of(running),
+            policy: Arc::downgrade(&alive),
         });
         (
             PolicyUpdater {
                 mailbox: Arc::clone(&mailbox),
             },
-            mailbox,
+            PolicySide {
+                mailbox,
+                _alive: alive,
+            },
         )
     }
 
@@ -210,7 +226,7 @@ impl PolicyUpdater {
     /// keeps its own).
     pub fn offer(&self, mut policy: Policy, version: u64) -> Result<()> {
         let refuse = |reason: String| RuntimeError::VersionRefused { version, reason };
-        if Arc::strong_count(&self.mailbox) == 1 {
+        if self.mailbox.policy.strong_count() == 0 {
             return Err(refuse("the policy it was offered to is gone".into()));
         }
         if let Some(diff) = self

@@ -125,8 +125,11 @@ fn replaced_and_never_taken_versions_are_freed_and_a_gone_policy_is_said() {
     assert_eq!(Arc::strong_count(&first_model), 1, "collected");
     assert_eq!(running.version(), 3);
 
+    // Gone is gone, however many updaters are left.
+    let another = updater.clone();
     drop(running);
     let err = updater.offer(version(4.0), 4).unwrap_err();
+    drop(another);
     assert!(
         err.to_string()
             .contains("the policy it was offered to is gone"),
