@@ -15,7 +15,8 @@ use broker::wire::PROTOCOL_VERSION;
 use broker::BrokerError;
 
 use crate::error::ActorError;
-use crate::remote::{ActorOptions, PolicyLoader};
+use crate::options::ActorOptions;
+use crate::policy_loader::PolicyLoader;
 
 /// Where run ids come from, for an actor given one the broker does not have.
 const RUN_IDS: &str = "A run id is task/STAMP_sSEED, its run directory's last two parts \

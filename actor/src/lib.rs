@@ -3,15 +3,18 @@
 //! runtime's native engine — and sends whole episodes back. It links no libtorch: what an
 //! actor machine installs is this binary, MuJoCo and the task models.
 //!
-//! Rooms: [`remote`] (the acting loop, policy versions onto the runtime), `join` (the run on
-//! the broker: joining, the rate limiter's gate, fetching a version, sending an episode),
-//! [`error`].
+//! Rooms: [`remote`] (the acting loop), [`options`] (how it runs), `policy_loader` (policy
+//! versions onto the runtime), `join` (the run on the broker: joining, the rate limiter's
+//! gate, fetching a version, sending an episode), [`error`].
 
 #![warn(missing_docs)]
 
 pub mod error;
 mod join;
+pub mod options;
+mod policy_loader;
 pub mod remote;
 
 pub use error::ActorError;
-pub use remote::{run_actor, ActorOptions, ActorSummary};
+pub use options::ActorOptions;
+pub use remote::{run_actor, ActorSummary};

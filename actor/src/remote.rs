@@ -7,7 +7,7 @@
 //! waits while the learner's rate limiter says the actors are ahead ([`broker::pace`]), and
 //! exits when the run finishes or the learner has been gone for the timeout.
 
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use acting::env::make_env;
 use acting::rng::Rng;
@@ -19,22 +19,8 @@ use broker::BrokerError;
 
 use crate::error::ActorError;
 use crate::join::{Gate, Joined, POLL};
-
-/// How a remote actor runs.
-#[derive(Debug, Clone)]
-pub struct ActorOptions {
-    /// The broker's URL.
-    pub url: String,
-    /// The run to join (default: the one most recently started on the broker).
-    pub run: Option<String>,
-    /// How long to wait for a learner that is not (or no longer) there before exiting; also
-    /// how long an unreachable broker is retried.
-    pub learner_timeout: Duration,
-    /// How often to look for a newer policy version within an episode (one is also fetched
-    /// between episodes): each fetch moves the whole policy (MBs for pixels), so this sets the
-    /// broker's outgoing bandwidth per actor.
-    pub policy_every: Duration,
-}
+pub use crate::options::ActorOptions;
+use crate::policy_loader::PolicyLoader;
 
 /// What a remote actor did.
 #[derive(Debug, Clone, PartialEq)]
@@ -76,10 +62,7 @@ pub fn run_actor(
         layout: env.obs_shape(),
         action_dim: env.action_dim(),
     };
-    let mut loader = PolicyLoader {
-        task: setup.task.clone(),
-        checked: false,
-    };
+    let mut loader = PolicyLoader::new(setup.task.clone());
     let seed_steps = exploration.seed_steps;
     let mut rng = Rng::for_stream(setup.seed, REMOTE_SEED_STREAMS + actor);
     let mut first_seed = Some(rng.next_u64() as u32);
@@ -168,28 +151,5 @@ pub fn run_actor(
             started.elapsed().as_secs_f64(),
             message.len() as f64 / 1e6
         ));
-    }
-}
-
-/// Loads each published version's ONNX on the runtime's native engine, checked against tract
-/// for the first version only (every version is the same graph with other weights).
-pub(crate) struct PolicyLoader {
-    task: String,
-    checked: bool,
-}
-
-impl PolicyLoader {
-    pub(crate) fn load(
-        &mut self,
-        version: u64,
-        onnx: &[u8],
-    ) -> Result<runtime::Policy, ActorError> {
-        let opts = runtime::LoadOptions {
-            verify: !self.checked,
-            ..runtime::LoadOptions::for_task(self.task.clone())
-        };
-        let policy = runtime::Policy::load_bytes(onnx, format!("policy version {version}"), &opts)?;
-        self.checked = true;
-        Ok(policy)
     }
 }

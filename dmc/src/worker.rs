@@ -30,8 +30,8 @@ use crate::error::Error;
 use crate::pixel_env::PixelEnv;
 use crate::vec_env::wire::{self, Hello};
 
-/// The protocol version in the hello; a worker refuses any other.
-pub const PROTOCOL_VERSION: u32 = 1;
+/// The protocol version in the hello (defined with the messages); a worker refuses any other.
+pub use crate::vec_env::wire::PROTOCOL_VERSION;
 
 /// Why [`serve`] stopped early.
 #[derive(Debug, thiserror::Error)]

@@ -30,7 +30,6 @@ mod policy;
 pub mod realtime;
 pub mod schedule;
 pub mod stats;
-mod swap;
 
 pub use contract::{ElemType, ObsKind, PolicyMetadata};
 /// How the convolution kernels block an output row into register blocks of pixels (the
@@ -40,7 +39,6 @@ pub use engine::kernels::Isa;
 pub use engine::EngineKind;
 pub use error::{Result, RuntimeError};
 pub use policy::{
-    EngineChoice, LoadOptions, Obs, Policy, PolicyInfo, PolicyModel, WeightPrecision,
-    BF16_TOLERANCE,
+    EngineChoice, LoadOptions, Obs, Policy, PolicyInfo, PolicyModel, PolicyUpdater,
+    WeightPrecision, BF16_TOLERANCE,
 };
-pub use swap::PolicyUpdater;

@@ -17,12 +17,12 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use super::deadline::DeadlineReader;
+use super::wire::PROTOCOL_VERSION;
 use super::wire::{self, Hello};
 use super::{ProcessOptions, StepResult};
 use crate::error::{Error, Result};
 use crate::pixel_env::PixelOptions;
 use crate::task::TaskDef;
-use crate::worker::PROTOCOL_VERSION;
 
 /// How much of a worker's stderr is kept for error messages.
 const STDERR_TAIL: usize = 4096;

@@ -9,6 +9,9 @@ use std::path::PathBuf;
 use crate::error::Error;
 use crate::pixel_env::{Look, PixelOptions};
 
+/// The protocol version in the hello; a worker refuses any other.
+pub const PROTOCOL_VERSION: u32 = 1;
+
 /// Opens the hello (parent → worker).
 pub(crate) const HELLO_MAGIC: [u8; 4] = *b"DMCW";
 /// Opens every reply (worker → parent), so output that is not ours is caught at once.

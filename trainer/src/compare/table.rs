@@ -3,19 +3,7 @@
 
 use super::{Group, Summary};
 
-/// `20000` → `20k`, `1500` → `1.5k`, `800` → `800`.
-pub fn frame_label(frame: u64) -> String {
-    if frame >= 1000 && frame.is_multiple_of(100) {
-        let k = frame as f64 / 1000.0;
-        if frame.is_multiple_of(1000) {
-            format!("{}k", frame / 1000)
-        } else {
-            format!("{k}k")
-        }
-    } else {
-        frame.to_string()
-    }
-}
+pub use crate::plot::frame_label;
 
 fn cell(summary: Option<Summary>) -> String {
     match summary {

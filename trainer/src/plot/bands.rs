@@ -63,7 +63,7 @@ fn draw(axes: &Axes<'_>, bands: &[Band<'_>], max_frame: u64, buf: &mut [u8]) -> 
         .x_desc(axes.x)
         .y_desc(axes.y)
         .x_labels(8)
-        .x_label_formatter(&|f| crate::compare::table::frame_label(*f))
+        .x_label_formatter(&|f| super::frame_label(*f))
         .y_label_formatter(&|v| {
             if y_max > 1.5 {
                 format!("{v:.0}")

@@ -14,6 +14,21 @@ mod panels;
 pub use bands::{write_bands, Axes, Band};
 pub use panels::{write_panels, Panel};
 
+/// A frame count as the axes and tables print it: `20000` → `20k`, `1500` → `1.5k`, `800` →
+/// `800`.
+pub fn frame_label(frame: u64) -> String {
+    if frame >= 1000 && frame.is_multiple_of(100) {
+        let k = frame as f64 / 1000.0;
+        if frame.is_multiple_of(1000) {
+            format!("{}k", frame / 1000)
+        } else {
+            format!("{k}k")
+        }
+    } else {
+        frame.to_string()
+    }
+}
+
 /// Curve data.
 #[derive(Debug, Default)]
 pub struct Curve<'a> {

@@ -2,7 +2,7 @@
 
 use std::fmt::Write;
 
-pub use crate::compare::table::frame_label;
+pub use crate::plot::frame_label;
 
 use super::stats::{Estimate, Statistic};
 use super::Report;

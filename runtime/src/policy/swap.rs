@@ -12,9 +12,9 @@
 use std::sync::atomic::{AtomicPtr, AtomicU64, Ordering};
 use std::sync::{Arc, Weak};
 
+use super::{Policy, PolicyInfo, PolicyModel, State};
 use crate::contract::{ElemType, ObsKind};
 use crate::error::{Result, RuntimeError};
-use crate::policy::{Policy, PolicyInfo, PolicyModel, State};
 
 /// One policy version on its way into (or out of) a running [`Policy`].
 pub(crate) struct Offered {

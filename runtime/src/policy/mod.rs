@@ -1,4 +1,7 @@
-//! Loading a policy and running it, one observation at a time.
+//! Loading a policy and running it, one observation at a time; [`swap`]: new versions for a
+//! running policy.
+
+mod swap;
 
 use crate::contract::{ElemType, ObsKind, PolicyMetadata};
 use crate::engine::buffers::Buffers;
@@ -11,10 +14,12 @@ use crate::engine::{
 };
 use crate::error::{Result, RuntimeError};
 use crate::model_file::{self, format_dims, ModelFile};
-use crate::swap::{Offered, PolicySide, PolicyUpdater};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use swap::{Offered, PolicySide};
 use tract_onnx::prelude::TypedSimpleState;
+
+pub use swap::PolicyUpdater;
 
 /// Which engine [`Policy::load_with`] should use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
