@@ -14,11 +14,21 @@ use runtime::{LoadOptions, Policy, RuntimeError};
 const S: usize = 5;
 const A: usize = 2;
 
-/// The state policy `tanh(obs · w + 0.1)` for cartpole_balance (S = 5, A = 2 here).
+/// The state policy `tanh(obs · w + 0.1)` for `task` with `s` state values and A actions.
+fn linear(task: &str, s: usize, w: f32) -> Policy {
+    let meta = state_metadata(task, s, A);
+    let bytes = state_policy(s, A, w, Some(&meta), s).encode_to_vec();
+    Policy::load_bytes(
+        &bytes,
+        format!("{task}, S = {s}, w = {w}"),
+        &LoadOptions::default(),
+    )
+    .unwrap()
+}
+
+/// A version of the running policy's contract: cartpole_balance, S = 5, A = 2.
 fn version(w: f32) -> Policy {
-    let meta = state_metadata("cartpole_balance", S, A);
-    let bytes = state_policy(S, A, w, Some(&meta), S).encode_to_vec();
-    Policy::load_bytes(&bytes, format!("w = {w}"), &LoadOptions::default()).unwrap()
+    linear("cartpole_balance", S, w)
 }
 
 /// Whether `action`'s first value is version `w`'s on `obs` (to float rounding: the engine
@@ -65,16 +75,8 @@ fn a_version_with_another_contract_is_refused_and_the_old_one_acts_on() {
     let obs = [0.1f32; S];
     let mut running = version(0.5);
     let updater = running.updater();
-    let other_task = {
-        let meta = state_metadata("cartpole_swingup", S, A);
-        let bytes = state_policy(S, A, 0.5, Some(&meta), S).encode_to_vec();
-        Policy::load_bytes(&bytes, "other task", &LoadOptions::default()).unwrap()
-    };
-    let other_shape = {
-        let meta = state_metadata("cartpole_balance", S + 1, A);
-        let bytes = state_policy(S + 1, A, 0.5, Some(&meta), S + 1).encode_to_vec();
-        Policy::load_bytes(&bytes, "other shape", &LoadOptions::default()).unwrap()
-    };
+    let other_task = linear("cartpole_swingup", S, 0.5);
+    let other_shape = linear("cartpole_balance", S + 1, 0.5);
     for (policy, needle) in [
         (
             other_task,
