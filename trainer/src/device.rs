@@ -64,13 +64,15 @@ impl Precision {
 #[serde(rename_all = "lowercase")]
 pub enum ConvKernels {
     /// `native` where it was measured faster (f32 on an AVX2 + FMA CPU without AVX-512: the
-    /// whole update 1.08–1.15× faster there), else `libtorch`. Resolved on the machine that
-    /// runs, so a run resumed elsewhere picks again.
+    /// whole update 1.08–1.15× faster there; bf16 on a CPU with AVX512-BF16), else
+    /// `libtorch`. Resolved on the machine that runs, so a run resumed elsewhere picks again.
     #[default]
     Auto,
     /// libtorch's convolutions (oneDNN on the CPU), through autograd.
     Libtorch,
-    /// This crate's AVX2 kernels (`nets::native_conv`): f32 only.
+    /// This crate's kernels (`nets::native_conv`): in f32 (AVX2 + FMA) all of the update's
+    /// convolutions; in bf16 (AVX512-BF16) the weight gradients, with libtorch's forwards and
+    /// input gradients.
     Native,
 }
 
@@ -78,14 +80,19 @@ impl ConvKernels {
     /// `Auto` made concrete for this CPU and the (resolved) encoder `precision`; an explicit
     /// `native` where it cannot run is an error naming why.
     pub fn resolve(self, precision: Precision) -> Result<ConvKernels, KernelChoiceError> {
-        let f32 = precision != Precision::Bf16;
+        let bf16 = precision == Precision::Bf16;
         match self {
-            ConvKernels::Auto if f32 && cpu_has_avx2_fma() && !cpu_has_avx512f() => {
+            ConvKernels::Auto if !bf16 && cpu_has_avx2_fma() && !cpu_has_avx512f() => {
                 Ok(ConvKernels::Native)
             }
+            ConvKernels::Auto if bf16 && cpu_has_avx512_bf16() => Ok(ConvKernels::Native),
             ConvKernels::Auto => Ok(ConvKernels::Libtorch),
-            ConvKernels::Native if !f32 => Err(KernelChoiceError::NativeNeedsF32),
-            ConvKernels::Native if !cpu_has_avx2_fma() => Err(KernelChoiceError::NoAvx2Fma),
+            ConvKernels::Native if bf16 && !cpu_has_avx512_bf16() => {
+                Err(KernelChoiceError::NoAvx512Bf16)
+            }
+            ConvKernels::Native if !bf16 && !cpu_has_avx2_fma() => {
+                Err(KernelChoiceError::NoAvx2Fma)
+            }
             k => Ok(k),
         }
     }
@@ -94,12 +101,12 @@ impl ConvKernels {
 /// Why `conv_kernels` cannot be what was asked for on this machine.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum KernelChoiceError {
-    /// The native kernels compute in f32 only.
+    /// The bf16 kernels need AVX-512F and AVX512-BF16.
     #[error(
-        "conv_kernels = \"native\" computes in f32, and this run's encoder precision is bf16: \
-         set precision = \"f32\", or conv_kernels = \"libtorch\" (or auto)"
+        "conv_kernels = \"native\" with a bf16 encoder needs AVX-512F and AVX512-BF16, which \
+         this CPU lacks: set precision = \"f32\", or conv_kernels = \"libtorch\" (or auto)"
     )]
-    NativeNeedsF32,
+    NoAvx512Bf16,
     /// This CPU cannot run them.
     #[error(
         "this CPU lacks AVX2 and FMA, which the native convolutions need; set conv_kernels = \
@@ -126,6 +133,20 @@ fn cpu_has_avx512f() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         std::arch::is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Whether this CPU has AVX-512F and AVX512-BF16 (what the native bf16 weight gradients
+/// need).
+pub fn cpu_has_avx512_bf16() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512bf16")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -241,17 +262,21 @@ mod tests {
         let native_here = cpu_has_avx2_fma() && !cpu_has_avx512f();
         let auto = ConvKernels::Auto.resolve(Precision::F32).unwrap();
         assert_eq!(auto == ConvKernels::Native, native_here);
-        // bf16 is libtorch's; an explicit native says what to change.
-        assert_eq!(
-            ConvKernels::Auto.resolve(Precision::Bf16),
-            Ok(ConvKernels::Libtorch)
-        );
-        let e = ConvKernels::Native.resolve(Precision::Bf16).unwrap_err();
-        let message = e.to_string();
-        assert!(
-            message.contains("precision") && message.contains("libtorch"),
-            "{message}"
-        );
+        // bf16 is native where AVX512-BF16 runs it; elsewhere an explicit native says what
+        // to change.
+        let bf16_here = cpu_has_avx512_bf16();
+        let auto = ConvKernels::Auto.resolve(Precision::Bf16).unwrap();
+        assert_eq!(auto == ConvKernels::Native, bf16_here);
+        match ConvKernels::Native.resolve(Precision::Bf16) {
+            Ok(k) => assert!(bf16_here && k == ConvKernels::Native),
+            Err(e) => {
+                let message = e.to_string();
+                assert!(
+                    !bf16_here && message.contains("precision") && message.contains("libtorch"),
+                    "{message}"
+                );
+            }
+        }
         assert_eq!(
             ConvKernels::Libtorch.resolve(Precision::F32),
             Ok(ConvKernels::Libtorch)

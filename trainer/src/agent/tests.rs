@@ -429,6 +429,57 @@ fn native_encoder_gradients_equal_autograds() {
 }
 
 #[test]
+fn native_bf16_encoder_gradients_equal_libtorchs_bf16_autograd() {
+    crate::test_threads();
+    if !crate::nets::native_conv::bf16::available() {
+        eprintln!("skipped: this CPU lacks AVX-512F + AVX512-BF16");
+        return;
+    }
+    tch::manual_seed(12);
+    let mut s = spec(PIXELS, CriticKind::Distributional);
+    s.precision = Precision::Bf16;
+    s.channels_last = true;
+    let torch = Policy::new(s, Device::Cpu);
+    randomise_conv_biases(&torch);
+    s.native_convs = true;
+    let native = Policy::new(s, Device::Cpu);
+    tch::no_grad(|| {
+        for ((_, mut to), (_, from)) in native
+            .named_weights()
+            .into_iter()
+            .zip(torch.named_weights())
+        {
+            to.copy_(&from);
+        }
+    });
+    let obs = Tensor::randint(256, [4, 9, 84, 84], (Kind::Uint8, Device::Cpu));
+    let (h, tape) = native.encode_for_update(&obs).unwrap();
+    let tape = tape.unwrap();
+    let (reference, none) = torch.encode_for_update(&obs).unwrap();
+    assert!(none.is_none());
+    // The same libtorch forwards, with and without autograd.
+    assert!(h.equal(&reference.detach()), "h differs");
+    let dh = Tensor::randn(h.size(), (Kind::Float, Device::Cpu));
+    let named = sorted_params(&torch.encoder_vs);
+    let params: Vec<&Tensor> = named.iter().map(|(_, t)| t).collect();
+    let want = Tensor::run_backward(
+        &[(&reference * &dh).sum(Kind::Float)],
+        &params,
+        false,
+        false,
+    );
+    let names = named.iter().map(|(n, _)| n.as_str());
+    let got = native.encoder_grads(&tape, &dh, names).unwrap();
+    // libtorch rounds each weight gradient to bf16 (2⁻⁹ relative); the native kernels keep
+    // their f32 sums: beyond that rounding the two must agree.
+    for (((name, _), g), w) in named.iter().zip(&got).zip(&want) {
+        assert_eq!(g.kind(), Kind::Float, "{name}");
+        let d = max_abs(&(g - w)) / max_abs(w);
+        assert!(d < 1e-2, "{name}: relative difference {d}");
+    }
+}
+
+#[test]
 fn native_encoder_updates_as_libtorchs_does() {
     crate::test_threads();
     if !crate::nets::native_conv::available() {

@@ -95,8 +95,9 @@ pub fn conv_layers(channels: i64, height: i64, width: i64) -> Vec<ConvLayer> {
 
 impl Encoder {
     /// Registers `convnet.{0,2,4,6}.{weight,bias}` (PyTorch's `nn.Sequential` indices) for
-    /// observations of `channels × height × width`. With `native`, the convolutions run on
-    /// [`native_conv`]'s kernels (f32, CPU; the caller checked [`native_conv::available`]).
+    /// observations of `channels × height × width`. With `native`, the update's convolutions
+    /// run on [`native_conv`]'s kernels (CPU; the caller checked that this CPU runs them): all
+    /// of them in f32, the weight gradients in bf16 (see [`Encoder::forward_native`]).
     pub fn new(
         path: &Path,
         channels: i64,
@@ -198,13 +199,18 @@ impl Encoder {
         (w, b)
     }
 
-    /// [`Encoder::forward`] on the native kernels, outside autograd: `h` (not requiring
-    /// grad) and, with `keep`, the tape that [`Encoder::backward_native`] needs.
+    /// [`Encoder::forward`] outside autograd for the native backward: `h` (not requiring
+    /// grad) and, with `keep`, the tape that [`Encoder::backward_native`] needs. In f32 the
+    /// convolutions run on the native kernels; in bf16 on libtorch's (oneDNN's bf16 forwards
+    /// run near the CPU's bf16 peak), channels-last, keeping their bf16 inputs.
     pub fn forward_native(
         &self,
         obs: &Tensor,
         keep: bool,
     ) -> Result<(Tensor, Option<EncoderTape>), NativeConvError> {
+        if self.precision == Precision::Bf16 {
+            return self.forward_bf16_tape(obs, keep);
+        }
         tch::no_grad(|| {
             // Channels-last f32: free when the sampler already laid the batch out NHWC.
             let mut x = obs.to_kind(Kind::Float).permute([0, 2, 3, 1]).contiguous();
@@ -229,6 +235,37 @@ impl Encoder {
         })
     }
 
+    /// The bf16 forward of [`Encoder::forward_native`]: libtorch's channels-last convolutions,
+    /// whose outputs are already `[B, H, W, C]` in memory (the tape takes them as such).
+    fn forward_bf16_tape(
+        &self,
+        obs: &Tensor,
+        keep: bool,
+    ) -> Result<(Tensor, Option<EncoderTape>), NativeConvError> {
+        tch::no_grad(|| {
+            let kind = Kind::BFloat16;
+            let mut x = to_channels_last(&obs.to_kind(kind));
+            let mut inputs = Vec::new();
+            for (i, conv) in self.convs.iter().enumerate() {
+                let y = if i == 0 {
+                    let (w, b) = self.folded_first();
+                    Conv3x3::apply(&x, &w, &b, conv.stride, kind, true)
+                } else {
+                    conv.forward(&x, kind, true)
+                }
+                .relu_();
+                if keep {
+                    inputs.push(nhwc(&x));
+                }
+                x = y;
+            }
+            let last = nhwc(&x);
+            let h = native_conv::bf16::planar_f32(&last)?;
+            let tape = keep.then_some(EncoderTape { inputs, last });
+            Ok((h, tape))
+        })
+    }
+
     /// The gradients of the encoder's variables (`convnet.{i}.weight`, `convnet.{i}.bias`)
     /// given `dh`, the gradient of the loss with respect to the `h` that
     /// [`Encoder::forward_native`] returned with `tape`.
@@ -237,16 +274,31 @@ impl Encoder {
         tape: &EncoderTape,
         dh: &Tensor,
     ) -> Result<Vec<(String, Tensor)>, NativeConvError> {
+        let bf16 = self.precision == Precision::Bf16;
         tch::no_grad(|| {
             // Back to channels-last, through the last ReLU.
-            let mut dy = native_conv::relu_grad_to_channels_last(&dh.contiguous(), &tape.last)?;
+            let dh = dh.contiguous();
+            let mut dy = if bf16 {
+                native_conv::bf16::relu_grad_to_channels_last(&dh, &tape.last)?
+            } else {
+                native_conv::relu_grad_to_channels_last(&dh, &tape.last)?
+            };
             let mut grads = Vec::new();
             for i in (0..self.convs.len()).rev() {
                 let (shape, x) = (&self.shapes[i], &tape.inputs[i]);
-                let (mut dw, db) = native_conv::weight_grad(shape, x, &dy)?;
+                let (mut dw, db) = if bf16 {
+                    native_conv::bf16::weight_grad(shape, x, &dy)?
+                } else {
+                    native_conv::weight_grad(shape, x, &dy)?
+                };
                 if i > 0 {
                     // Through this conv to its input, then through the ReLU that made it.
-                    dy = native_conv::input_grad(shape, &dy, &self.convs[i].weight, Some(x))?;
+                    let weight = &self.convs[i].weight;
+                    dy = if bf16 {
+                        bf16_input_grad(&dy, weight, x)
+                    } else {
+                        native_conv::input_grad(shape, &dy, weight, Some(x))?
+                    };
                 } else {
                     // Conv 1 ran with W/255 and b − ½ΣW: dL/dW = dL/dW'/255 − ½ dL/db'.
                     dw = dw / 255.0 - db.view([-1, 1, 1, 1]) * 0.5;
@@ -258,4 +310,20 @@ impl Encoder {
             Ok(grads)
         })
     }
+}
+
+/// `[B, C, H, W]` stored channels-last, as the contiguous `[B, H, W, C]` it is in memory (a
+/// view; a copy only if it was not channels-last).
+fn nhwc(x: &Tensor) -> Tensor {
+    x.permute([0, 2, 3, 1]).contiguous()
+}
+
+/// The bf16 gradient of a stride-1 conv's input (`[B, H, W, C]`, through the ReLU that made
+/// the input `x`) from its output gradient `dy`: libtorch's transposed convolution (oneDNN's
+/// backward-data kernel, as autograd runs it), channels-last.
+fn bf16_input_grad(dy: &Tensor, weight: &Tensor, x: &Tensor) -> Tensor {
+    let nchw = |t: &Tensor| t.permute([0, 3, 1, 2]);
+    let w = to_channels_last(&weight.to_kind(Kind::BFloat16));
+    let dx = nchw(dy).conv_transpose2d(&w, None::<Tensor>, [1], [0], [0], 1, [1]);
+    nhwc(&nchw(x).threshold_backward(&dx, 0.0))
 }

@@ -18,7 +18,6 @@ use tch::{Device, Kind, Tensor};
 use trainer::agent::{Agent, AgentSpec, Batch};
 use trainer::config::{Config, ConvKernels, ObsMode, Precision, UserLayers};
 use trainer::device;
-use trainer::nets::native_conv;
 use trainer::replay::{Episode, ObsRef, Replay};
 use trainer::rng::Rng;
 
@@ -50,7 +49,8 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 0, value_parser = trainer::binaries::bounded::threads())]
     threads: usize,
     /// Comma-separated variants: encoder f32, bf16, f32-cl, bf16-cl (libtorch's convolutions;
-    /// cl = channels-last), f32-native (this crate's AVX2 kernels), each optionally with
+    /// cl = channels-last), f32-native (this crate's AVX2 kernels), bf16-native (its
+    /// AVX512-BF16 weight gradients), each optionally with
     /// +mlp16 (Linear layers in bf16 too). State obs: f32, f32+mlp16.
     #[arg(long, default_value = "f32,bf16,f32-cl,bf16-cl,bf16-cl+mlp16")]
     variants: String,
@@ -84,8 +84,9 @@ impl Variant {
     }
 }
 
-/// The variant of a name: f32, bf16, f32-cl, bf16-cl (libtorch; cl = channels-last) or
-/// f32-native (the native kernels, on a channels-last batch), optionally `+mlp16`.
+/// The variant of a name: f32, bf16, f32-cl, bf16-cl (libtorch; cl = channels-last),
+/// f32-native (the native kernels, on a channels-last batch) or bf16-native (channels-last,
+/// the native bf16 weight gradients), optionally `+mlp16`.
 pub(crate) fn parse_variant(v: &str) -> Result<Variant> {
     let (encoder, mlp_precision) = match v.strip_suffix("+mlp16") {
         Some(e) => (e, Precision::Bf16),
@@ -97,18 +98,18 @@ pub(crate) fn parse_variant(v: &str) -> Result<Variant> {
         "f32-cl" => (Precision::F32, true, false),
         "bf16-cl" => (Precision::Bf16, true, false),
         "f32-native" => (Precision::F32, true, true),
+        "bf16-native" => (Precision::Bf16, true, true),
         other => {
             bail!(
-                "unknown variant `{other}`: use f32, bf16, f32-cl, bf16-cl or f32-native, \
-                 optionally +mlp16"
+                "unknown variant `{other}`: use f32, bf16, f32-cl, bf16-cl, f32-native or \
+                 bf16-native, optionally +mlp16"
             )
         }
     };
-    if native_convs && !native_conv::available() {
-        bail!(
-            "variant `{v}`: {}",
-            native_conv::NativeConvError::Unsupported
-        );
+    if native_convs {
+        if let Err(e) = ConvKernels::Native.resolve(precision) {
+            bail!("variant `{v}`: {e}");
+        }
     }
     Ok(Variant {
         precision,

@@ -1,10 +1,11 @@
 //! The encoder's convolutions alone on the native kernels ([`trainer::nets::native_conv`]) at
 //! the update's shapes: forward (with its ReLU), weight gradient, and input gradient (through
 //! the ReLU that made the input), so `profile-update` shows the kernels the update ran, not
-//! only libtorch's.
+//! only libtorch's. With a bf16 encoder the native kernels are the weight gradients only.
 
 use tch::{Device, Kind, Tensor};
 
+use trainer::config::Precision;
 use trainer::nets::native_conv::{self, ConvShape};
 use trainer::nets::ConvLayer;
 
@@ -19,10 +20,11 @@ pub struct NativeRow {
 }
 
 /// Each conv's forward, weight gradient and (after conv 1) input gradient on the native
-/// kernels, `batch` images, medians of `runs` runs as `time_ms` takes them.
+/// kernels (bf16: the weight gradient), `batch` images, medians as `time_ms` takes them.
 pub fn native_layers(
     convs: &[ConvLayer],
     batch: i64,
+    precision: Precision,
     time_ms: &mut dyn FnMut(&mut dyn FnMut()) -> f64,
 ) -> anyhow::Result<Vec<NativeRow>> {
     let mut rows = Vec::new();
@@ -35,6 +37,7 @@ pub fn native_layers(
             3,
             conv.stride as usize,
         );
+        let bf16 = precision == Precision::Bf16;
         let cpu = (Kind::Float, Device::Cpu);
         let x = Tensor::randn([batch, conv.height, conv.width, conv.c_in], cpu).relu();
         let w = Tensor::randn([conv.c_out, conv.c_in, 3, 3], cpu);
@@ -59,6 +62,16 @@ pub fn native_layers(
                     gflop,
                 });
             };
+        if bf16 {
+            let (x, dy) = (x.to_kind(Kind::BFloat16), dy.to_kind(Kind::BFloat16));
+            time("weight and bias gradients, bf16", &mut || {
+                native_conv::bf16::weight_grad(&s, &x, &dy).map(|(dw, _)| dw)
+            });
+            if let Some(e) = failed {
+                return Err(e.into());
+            }
+            continue;
+        }
         time("forward + ReLU", &mut || {
             native_conv::forward(&s, &x, &w, &b, true)
         });

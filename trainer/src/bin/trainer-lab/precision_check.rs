@@ -51,7 +51,7 @@ pub struct PrecisionArgs {
     /// Batch size.
     #[arg(long, default_value_t = 256, value_parser = trainer::binaries::bounded::count(1, 65_536))]
     batch: usize,
-    /// Reference variant (as bench-update names them: f32, bf16, f32-cl, bf16-cl, f32-native, +mlp16).
+    /// Reference variant (as bench-update names them: f32, bf16, f32-cl, bf16-cl, f32-native, bf16-native, +mlp16).
     #[arg(long, default_value = "f32-cl")]
     reference: String,
     /// Candidate variant.

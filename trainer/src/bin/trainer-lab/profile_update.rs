@@ -15,7 +15,7 @@ use clap::Args;
 use tch::{Device, Kind, Tensor};
 
 use trainer::agent::{update_work, Agent, AgentSpec, UpdateWork, UPDATE_PHASES};
-use trainer::config::{cpu_has_native_bf16, Config, UserLayers};
+use trainer::config::{cpu_has_native_bf16, Config, Precision, UserLayers};
 use trainer::device;
 use trainer::nets::layers::to_channels_last;
 use trainer::nets::{conv_layers, ConvLayer};
@@ -38,7 +38,7 @@ pub struct ProfileArgs {
     /// Critic kind.
     #[arg(long, default_value = "distributional", value_parser = ["distributional", "scalar"])]
     critic: String,
-    /// Compute variant as bench-update names them (f32, bf16, f32-cl, bf16-cl, f32-native, +mlp16); default:
+    /// Compute variant as bench-update names them (f32, bf16, f32-cl, bf16-cl, f32-native, bf16-native, +mlp16); default:
     /// what the training defaults resolve to on this CPU.
     #[arg(long)]
     variant: Option<String>,
@@ -290,10 +290,10 @@ fn work_line(work: &UpdateWork, ms: f64, peak_f32: f64, peak_bf16: f64, device: 
     )
 }
 
-/// One table of timed layers, each against the f32 matmul peak.
-fn print_layers<'a>(title: &str, rows: impl Iterator<Item = &'a Row>, peak_f32: f64) {
+/// One table of timed layers, each against the matmul peak of `kind` (f32 or bf16).
+fn print_layers<'a>(title: &str, rows: impl Iterator<Item = &'a Row>, peak: f64, kind: &str) {
     println!(
-        "\n| {title} | ms (median) | GFLOP | GFLOP/s | of f32 matmul peak |\n|---|---|---|---|---|"
+        "\n| {title} | ms (median) | GFLOP | GFLOP/s | of {kind} matmul peak |\n|---|---|---|---|---|"
     );
     for r in rows {
         let g = gflops(r).unwrap_or(f64::NAN);
@@ -303,7 +303,7 @@ fn print_layers<'a>(title: &str, rows: impl Iterator<Item = &'a Row>, peak_f32: 
             r.ms,
             r.gflop.unwrap_or(f64::NAN),
             g,
-            100.0 * g / peak_f32
+            100.0 * g / peak
         );
     }
 }
@@ -355,7 +355,7 @@ pub fn run(args: ProfileArgs) -> Result<()> {
         let convs = conv_layers(d[0] as i64, d[1] as i64, d[2] as i64);
         let mut timer = |f: &mut dyn FnMut()| time_ms(args.updates, device, f);
         rows.extend(
-            native_layers(&convs, args.batch as i64, &mut timer)?
+            native_layers(&convs, args.batch as i64, spec.precision, &mut timer)?
                 .into_iter()
                 .map(|r| Row {
                     table: "native",
@@ -394,6 +394,12 @@ pub fn run(args: ProfileArgs) -> Result<()> {
     // The layers are set against the peak timed beside them, the update against the one timed
     // between the updates.
     let (peak_f32, peak_bf16) = (peak("matmul f32", false), peak("matmul bf16", false));
+    // Each layer against the peak of the kind it computes in.
+    let (layer_peak, peak_kind) = if spec.precision == Precision::Bf16 {
+        (peak_bf16, "bf16")
+    } else {
+        (peak_f32, "f32")
+    };
     println!(
         "\n{}",
         work_line(
@@ -413,13 +419,15 @@ pub fn run(args: ProfileArgs) -> Result<()> {
     print_layers(
         &format!("layer, alone at the update's shapes{kernels}"),
         rows.iter().filter(|r| r.table == "layer"),
-        peak_f32,
+        layer_peak,
+        peak_kind,
     );
     if rows.iter().any(|r| r.table == "native") {
         print_layers(
             "layer alone on the native kernels (what the update ran)",
             rows.iter().filter(|r| r.table == "native"),
-            peak_f32,
+            layer_peak,
+            peak_kind,
         );
     }
     println!("\n| this CPU's peak (libtorch, same run) | ms (median) | GFLOP/s |\n|---|---|---|");

@@ -13,6 +13,9 @@
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+#[cfg(target_arch = "x86_64")]
+mod avx512bf16;
+pub mod bf16;
 
 use tch::{Device, Kind, Tensor};
 
@@ -376,6 +379,22 @@ pub fn weight_grad(
 /// of the encoder's output (flattened in NCHW order) back through the last ReLU, channels-last
 /// as the kernels take it, in one pass (libtorch's permute, copy and mask took three).
 pub fn relu_grad_to_channels_last(dh: &Tensor, last: &Tensor) -> Result<Tensor, NativeConvError> {
+    let (pixels, channels) = relu_grad_shape(dh, last)?;
+    let (src, gate) = (data(dh)?, data(last)?);
+    let mut out = Tensor::empty(last.size().as_slice(), (Kind::Float, Device::Cpu));
+    gate_to_channels_last(src, gate, data_mut(&mut out)?, pixels, channels, |g, x| {
+        if x > 0.0 {
+            g
+        } else {
+            0.0
+        }
+    });
+    Ok(out)
+}
+
+/// (pixels, channels) of a ReLU output `last` (`[B, H, W, C]`) whose flattened NCHW gradient
+/// is `dh` (`[B, C·H·W]`).
+fn relu_grad_shape(dh: &Tensor, last: &Tensor) -> Result<(usize, usize), NativeConvError> {
     let size = last.size();
     let [b, h, w, c] = size[..] else {
         return Err(NativeConvError::Shape(format!(
@@ -388,11 +407,21 @@ pub fn relu_grad_to_channels_last(dh: &Tensor, last: &Tensor) -> Result<Tensor, 
             dh.size()
         )));
     }
-    let (pixels, channels) = ((h * w) as usize, c as usize);
+    Ok(((h * w) as usize, c as usize))
+}
+
+/// `out[n][p][c] = through(src[n][c][p], gate[n][p][c])` over images of `pixels × channels`:
+/// a planar (NCHW) gradient to channels-last, through its ReLU, over libtorch's threads.
+fn gate_to_channels_last<G: Copy + Sync, O: Send>(
+    src: &[f32],
+    gate: &[G],
+    out: &mut [O],
+    pixels: usize,
+    channels: usize,
+    through: impl Fn(f32, G) -> O + Sync,
+) {
     let image = pixels * channels;
-    let (src, gate) = (data(dh)?, data(last)?);
-    let mut out = Tensor::empty(size.as_slice(), (Kind::Float, Device::Cpu));
-    over_output_images(data_mut(&mut out)?, image, threads(), |first, chunk| {
+    over_output_images(out, image, threads(), |first, chunk| {
         for (k, out_img) in chunk.chunks_exact_mut(image).enumerate() {
             let n = first + k;
             let (src, gate) = (&src[n * image..][..image], &gate[n * image..][..image]);
@@ -403,22 +432,48 @@ pub fn relu_grad_to_channels_last(dh: &Tensor, last: &Tensor) -> Result<Tensor, 
                     let plane = &src[ch * pixels..][p0..p1];
                     for (p, &g) in (p0..p1).zip(plane) {
                         let at = p * channels + ch;
-                        out_img[at] = if gate[at] > 0.0 { g } else { 0.0 };
+                        out_img[at] = through(g, gate[at]);
                     }
                 }
             }
         }
     });
-    Ok(out)
 }
 
-/// Splits `out`, whole images of `image_len` floats, over libtorch's threads as scoped
+/// `out[n][c][p] = cast(src[n][p][c])` over images of `pixels × channels`: channels-last to
+/// planar (NCHW), over libtorch's threads.
+fn channels_last_to_planar<T: Copy + Sync, O: Send>(
+    src: &[T],
+    out: &mut [O],
+    pixels: usize,
+    channels: usize,
+    cast: impl Fn(T) -> O + Sync,
+) {
+    let image = pixels * channels;
+    over_output_images(out, image, threads(), |first, chunk| {
+        for (k, out_img) in chunk.chunks_exact_mut(image).enumerate() {
+            let src = &src[(first + k) * image..][..image];
+            // Pixel blocks: the block of input read channel by channel stays in L1.
+            for p0 in (0..pixels).step_by(64) {
+                let p1 = (p0 + 64).min(pixels);
+                for ch in 0..channels {
+                    let plane = &mut out_img[ch * pixels..][p0..p1];
+                    for (p, o) in (p0..p1).zip(plane) {
+                        *o = cast(src[p * channels + ch]);
+                    }
+                }
+            }
+        }
+    });
+}
+
+/// Splits `out`, whole images of `image_len` values, over libtorch's threads as scoped
 /// threads: `work(first_image, images)`.
-fn over_output_images(
-    out: &mut [f32],
+fn over_output_images<T: Send>(
+    out: &mut [T],
     image_len: usize,
     threads: usize,
-    work: impl Fn(usize, &mut [f32]) + Sync,
+    work: impl Fn(usize, &mut [T]) + Sync,
 ) {
     let batch = out.len() / image_len.max(1);
     let per = batch.div_ceil(threads.clamp(1, batch.max(1))).max(1);
