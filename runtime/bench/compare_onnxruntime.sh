@@ -48,7 +48,7 @@ if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c "import onnxruntime, n
   "$venv/bin/pip" install -q --disable-pip-version-check onnxruntime numpy
 fi
 
-(cd "$root" && cargo build -q --release -p runtime --bin runtime)
+(cd "$root" && cargo build -q --release -p runtime-cli)
 bin="${CARGO_TARGET_DIR:-$root/target}/release/runtime"
 
 out="$(mktemp -d)"

@@ -24,7 +24,7 @@ modes=${MODES:-default rt}
 model=${MODEL:-models/cartpole_swingup_state.onnx}
 runtime=${RUNTIME:-target/release/runtime}
 command -v jq >/dev/null || { echo "soak: needs jq (apt-get install jq)" >&2; exit 1; }
-[ -x "$runtime" ] || cargo build --release -q -p runtime
+[ -x "$runtime" ] || cargo build --release -q -p runtime-cli
 mkdir -p "$out"
 # cartpole: 1000 control steps per episode at the policy's action repeat 2.
 episodes=$(( (ticks + 499) / 500 ))

@@ -25,7 +25,7 @@ runtime=${RUNTIME:-target/release/runtime}
 rt=()
 [ "${RT:-0}" = 1 ] && rt=(--rt --cpu "$(( $(nproc) - 1 ))")
 command -v jq >/dev/null || { echo "swap_soak: needs jq (apt-get install jq)" >&2; exit 1; }
-[ -x "$runtime" ] || cargo build --release -q -p runtime
+[ -x "$runtime" ] || cargo build --release -q -p runtime-cli
 mkdir -p "$out"
 watched="$out/watched.onnx"
 cp "$model" "$watched"

@@ -91,7 +91,6 @@ fn reference_models_act_within_the_tolerance() {
     }
 }
 
-#[cfg(feature = "sim")]
 #[test]
 fn the_shipped_pixel_policy_acts_within_the_tolerance_on_its_own_frames() {
     use dmc::{PixelEnv, PixelOptions};
@@ -120,7 +119,6 @@ fn the_shipped_pixel_policy_acts_within_the_tolerance_on_its_own_frames() {
 /// on the steep part of the tanh: there bf16 weights move an action by up to ≈ 1.7e-2, past
 /// the 1e-2 the pixel policies keep. What matters, the return, stays the same: an episode
 /// driven by the bf16 actions returns within 0.5 % of the f32 one.
-#[cfg(feature = "sim")]
 #[test]
 fn the_shipped_state_policy_keeps_its_return_with_bf16_weights() {
     use dmc::StateEnv;

@@ -31,7 +31,7 @@ if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c "import onnxruntime, n
   "$venv/bin/pip" install -q --disable-pip-version-check onnxruntime numpy
 fi
 
-(cd "$root" && cargo build -q --release -p runtime --bin runtime && cargo build -q --release -p trainer --example export_random)
+(cd "$root" && cargo build -q --release -p runtime-cli && cargo build -q --release -p trainer --example export_random)
 target="${CARGO_TARGET_DIR:-$root/target}/release"
 
 out="$(mktemp -d)"

@@ -2,6 +2,8 @@
 //! same actions), `auto` does not choose the portable kernels (slower than tract), and a path
 //! the CPU lacks or an unknown name is refused naming the setting.
 
+// The runtime's test helpers (ONNX builders, scratch directories), shared with its own tests.
+#[path = "../../runtime/tests/common/mod.rs"]
 mod common;
 
 use common::onnx::*;

@@ -1,6 +1,7 @@
 //! `runtime run` end to end: a foreign DrQ-v2 actor driving a simulated DMC task.
-#![cfg(feature = "sim")]
 
+// The runtime's test helpers (ONNX builders, scratch directories), shared with its own tests.
+#[path = "../../runtime/tests/common/mod.rs"]
 mod common;
 
 use std::path::PathBuf;

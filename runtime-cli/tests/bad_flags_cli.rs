@@ -1,6 +1,8 @@
 //! Bad or extreme values of `runtime`'s flags give a clear error before any work, never a
 //! panic, an abort or a hang: each case below once broke (issue "reliability, second tour").
 
+// The runtime's test helpers (ONNX builders, scratch directories), shared with its own tests.
+#[path = "../../runtime/tests/common/mod.rs"]
 mod common;
 
 use std::path::PathBuf;
@@ -151,7 +153,7 @@ fn output_paths_that_cannot_be_files_are_refused_before_the_run() {
 fn a_channels_last_pixel_policy_is_named_as_such_by_run() {
     // jax2onnx writes Flax's NHWC images as they are: `runtime run` renders channels first.
     let model = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fixtures/jax/jax2onnx_dynamic_pixels_u8.onnx");
+        .join("../runtime/tests/fixtures/jax/jax2onnx_dynamic_pixels_u8.onnx");
     let out = runtime(&[
         "run",
         "--model",

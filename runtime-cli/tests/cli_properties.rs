@@ -3,6 +3,8 @@
 //! panic, an abort or a hang (`fuzzkit::cli`; flags read from each subcommand's `--help`, so
 //! a new flag is probed without touching this test). `D3RQ_CLI_SEED` picks other random values.
 
+// The runtime's test helpers (ONNX builders, scratch directories), shared with its own tests.
+#[path = "../../runtime/tests/common/mod.rs"]
 mod common;
 
 use fuzzkit::cli::{self, CaseLimits, CliTarget, Tally};

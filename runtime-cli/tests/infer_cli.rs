@@ -1,6 +1,8 @@
 //! `runtime infer` reads the observation file in the model's own input type unless told
 //! otherwise: f32 state observations are not misread as bytes.
 
+// The runtime's test helpers (ONNX builders, scratch directories), shared with its own tests.
+#[path = "../../runtime/tests/common/mod.rs"]
 mod common;
 
 use common::onnx::*;

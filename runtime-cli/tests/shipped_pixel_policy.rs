@@ -2,8 +2,9 @@
 //! exported by our own trainer. Driven by `runtime run` itself — each tick renders the camera
 //! frame, stacks it with the two before and hands the u8 stack to the graph, which converts
 //! it (`/255 − 0.5`) — it must balance the cartpole on seeds 0–2, far above random actions.
-#![cfg(feature = "sim")]
 
+// The runtime's test helpers (ONNX builders, scratch directories), shared with its own tests.
+#[path = "../../runtime/tests/common/mod.rs"]
 mod common;
 
 use std::path::{Path, PathBuf};
