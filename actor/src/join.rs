@@ -42,13 +42,13 @@ pub(crate) enum Gate {
 }
 
 impl Joined {
+    /// Joins the run; `watch` hears about every wait for the broker and can end it.
     pub(crate) fn join(
         options: &ActorOptions,
+        watch: Watch,
         log: &mut dyn FnMut(&str),
     ) -> Result<(Joined, ActorSetup), ActorError> {
-        // Its waits for an unreachable broker print as they happen (a signal ends the
-        // process: an actor has nothing to save).
-        let mut link = Link::open_watched(&options.url, options.learner_timeout, Watch::stderr())?;
+        let mut link = Link::open_watched(&options.url, options.learner_timeout, watch)?;
         let started = Instant::now();
         let mut reported: Option<Instant> = None;
         let run = loop {
@@ -241,6 +241,14 @@ impl Joined {
         have: u64,
         load: &mut PolicyLoader,
     ) -> Result<Option<(runtime::Policy, u64)>, ActorError> {
+        match self.newer_onnx(have)? {
+            Some((version, onnx)) => Ok(Some((load.load(version, &onnx)?, version))),
+            None => Ok(None),
+        }
+    }
+
+    /// The published policy version and its ONNX, if it is not `have`.
+    pub(crate) fn newer_onnx(&mut self, have: u64) -> Result<Option<(u64, Vec<u8>)>, ActorError> {
         let key = self.keys.policy();
         let version: Option<u64> = self.link.call("reading the policy version", |c| {
             redis::cmd("HGET").arg(&key).arg("version").query(c)
@@ -254,7 +262,7 @@ impl Joined {
         })?;
         let Some(blob) = blob else { return Ok(None) };
         let (version, onnx) = decode_policy(&blob).map_err(BrokerError::from)?;
-        Ok(Some((load.load(version, onnx)?, version)))
+        Ok(Some((version, onnx.to_vec())))
     }
 
     pub(crate) fn send(

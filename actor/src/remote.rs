@@ -12,6 +12,7 @@ use std::time::Instant;
 use acting::env::make_env;
 use acting::rng::Rng;
 use acting::Actor;
+use broker::link::Watch;
 use broker::pace::REPORT_EVERY;
 use broker::setup::REMOTE_SEED_STREAMS;
 use broker::wire::{encode_episode, EpisodeInfo, RunShape};
@@ -47,7 +48,9 @@ pub fn run_actor(
     options: &ActorOptions,
     log: &mut dyn FnMut(&str),
 ) -> Result<ActorSummary, ActorError> {
-    let (mut joined, setup) = Joined::join(options, log)?;
+    // Its waits for an unreachable broker print as they happen (a signal ends the process: an
+    // actor has nothing to save).
+    let (mut joined, setup) = Joined::join(options, Watch::stderr(), log)?;
     let key = joined.keys.next_actor();
     let actor: u64 = joined.link.call("taking an actor id", |c| {
         redis::cmd("INCR").arg(&key).query(c)

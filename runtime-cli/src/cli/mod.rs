@@ -1,6 +1,8 @@
 //! The `runtime` subcommands.
 
 pub mod bench;
+#[cfg(feature = "sim")]
+pub mod follow;
 pub mod infer;
 pub mod profile;
 #[cfg(feature = "sim")]
@@ -81,9 +83,36 @@ impl ModelArgs {
         self.load_batched(1)
     }
 
+    /// Loads `bytes` (an ONNX file named `name` in messages, a published policy version) with
+    /// these options, for one observation per call.
+    #[cfg(feature = "sim")]
+    pub fn load_bytes(&self, bytes: &[u8], name: &str) -> anyhow::Result<Policy> {
+        Policy::load_bytes(bytes, name, &self.options(1)).with_context(|| format!("loading {name}"))
+    }
+
     /// Loads the policy for `batch` observations per call (a graph with a symbolic batch).
     pub fn load_batched(&self, batch: usize) -> anyhow::Result<Policy> {
-        let opts = LoadOptions {
+        let policy = Policy::load_with(&self.model, &self.options(batch))
+            .with_context(|| format!("loading {}", self.model.display()))?;
+        if let Some(why) = &policy.info().native_unavailable {
+            if self.engine == EngineArg::Auto {
+                eprintln!(
+                    "note: running on tract (the native engine does not cover this graph: {why})"
+                );
+            }
+        }
+        if let Some(why) = &policy.info().tract_unoptimised {
+            eprintln!("note: {why}");
+        }
+        if let Some(note) = self.foreign_note(policy.info()) {
+            eprintln!("{note}");
+        }
+        Ok(policy)
+    }
+
+    /// The load options these flags set, for `batch` observations per call.
+    fn options(&self, batch: usize) -> LoadOptions {
+        LoadOptions {
             task: self.task.clone(),
             obs_kind: self.obs_kind.map(|k| match k {
                 ObsKindArg::Pixels => ObsKind::Pixels,
@@ -100,23 +129,7 @@ impl ModelArgs {
                 DenseWeightsArg::Bf16 => WeightPrecision::Bf16,
             },
             batch,
-        };
-        let policy = Policy::load_with(&self.model, &opts)
-            .with_context(|| format!("loading {}", self.model.display()))?;
-        if let Some(why) = &policy.info().native_unavailable {
-            if self.engine == EngineArg::Auto {
-                eprintln!(
-                    "note: running on tract (the native engine does not cover this graph: {why})"
-                );
-            }
         }
-        if let Some(why) = &policy.info().tract_unoptimised {
-            eprintln!("note: {why}");
-        }
-        if let Some(note) = self.foreign_note(policy.info()) {
-            eprintln!("{note}");
-        }
-        Ok(policy)
     }
 
     /// For a file without d3rq metadata: what the runtime assumed in its place, and the flag

@@ -6,7 +6,8 @@
 //! steps). Ticks are due at `start + k·period` with period = control timestep × action repeat
 //! (the rate the policy was trained to act at), unless `--hz` or `--fast` says otherwise. At
 //! the end: episode returns, per-stage latency percentiles, wake-up jitter and deadline misses.
-//! With `--watch`, a replaced model file becomes the next policy version between two ticks.
+//! With `--watch`, a replaced model file becomes the next policy version between two ticks;
+//! with `--follow`, each version a learner publishes on its broker.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -15,13 +16,14 @@ use anyhow::{bail, Context, Result};
 use dmc::video::{GifRecorder, TaskCamera};
 use dmc::{PixelEnv, PixelOptions, StateEnv};
 use runtime::contract::CHANNELS_PER_FRAME;
-use runtime::flags::Hertz;
+use runtime::flags::{Hertz, Seconds};
 use runtime::realtime::{self, RealtimeApplied, RealtimeOptions};
 use runtime::schedule::{FixedRateScheduler, MonotonicClock, DEFAULT_SPIN};
 use runtime::stats::{LatencyRecorder, LoopReport};
 use runtime::{ElemType, ObsKind, Policy};
 use serde::Serialize;
 
+use super::follow::{BrokerFollow, FollowArgs};
 use super::watch::FileWatch;
 use super::ModelArgs;
 
@@ -87,8 +89,20 @@ pub struct Args {
     /// atomically): loaded beside the loop and taken between two ticks, as versions 1, 2, …
     /// (the file as started is version 0). A replacement that cannot be loaded or has
     /// another contract is reported and the loop keeps its version.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "follow")]
     watch: bool,
+    /// Take each policy version the learner of a run publishes on this broker
+    /// (`redis://[user:password@]host:port/db`, as `trainer train --broker` and `actor
+    /// --broker` take it): loaded beside the loop and taken between two ticks, numbered as
+    /// the learner numbers them. While the broker is away the loop keeps its version.
+    #[arg(long, value_name = "BROKER_URL")]
+    follow: Option<String>,
+    /// The run to follow (default: the run started last on the broker).
+    #[arg(long, value_name = "RUN_ID", requires = "follow")]
+    follow_run: Option<String>,
+    /// How often the published version is read, seconds.
+    #[arg(long, default_value = "0.5", value_parser = Seconds::parse_positive, requires = "follow")]
+    follow_every: Seconds,
 }
 
 /// The simulated task, seen the way the policy sees it.
@@ -323,11 +337,26 @@ pub fn run(args: Args) -> Result<()> {
         .map(|_| Vec::<TraceRow>::with_capacity(total_ticks));
     let mut returns = Vec::with_capacity(args.episodes);
     let mut action = vec![0f32; action_len];
-    // Before the real-time settings: the watching thread must not inherit SCHED_FIFO.
+    // Before the real-time settings: the watching and following threads must not inherit
+    // SCHED_FIFO.
     let _watch = if args.watch {
         Some(FileWatch::start(args.model.clone(), policy.updater()).context("--watch")?)
     } else {
         None
+    };
+    let _follow = match &args.follow {
+        Some(url) => {
+            let follow = FollowArgs {
+                url: url.clone(),
+                run: args.follow_run.clone(),
+                every: Duration::from_secs_f64(args.follow_every.get()),
+            };
+            Some(
+                BrokerFollow::start(follow, args.model.clone(), policy.updater())
+                    .context("--follow")?,
+            )
+        }
+        None => None,
     };
     let first_version = policy.version();
     let mut versions_taken = 0u64;
