@@ -1,6 +1,9 @@
 //! The training configuration: D3RQ.md's defaults, DrQ-v2's difficulty overlays and per-task
 //! overrides, a user TOML file, `--set key=value` pairs and named flags, merged in that order
-//! into one validated [`Config`] that is written to the run directory.
+//! into one validated [`Config`] that is written to the run directory, its keys grouped in
+//! sections ([`sections`]).
+
+mod sections;
 
 use std::path::{Path, PathBuf};
 
@@ -66,7 +69,8 @@ impl Difficulty {
 /// The largest |v_min|, |v_max| and |r_max|.
 pub const MAX_SUPPORT: f64 = 1e12;
 
-/// Every setting of a training run. Field names are the TOML keys and the `--set` keys.
+/// Every setting of a training run. Field names are the TOML keys (each in its section of
+/// [`sections::SECTIONS`]) and the `--set` keys (`section.key` or `key`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 #[allow(missing_docs)] // each key is documented in config/defaults.toml
@@ -210,7 +214,7 @@ pub fn parse_set(arg: &str) -> Result<(String, Value), ConfigError> {
     if key.is_empty() {
         return Err(ConfigError::SetSyntax(arg.to_string()));
     }
-    Ok((key.to_string(), parse_set_value(value.trim())))
+    Ok((sections::flat_key(key)?, parse_set_value(value.trim())))
 }
 
 /// toml's messages span lines (`...\nin `key`\n`); the CLI prints one line.
@@ -296,9 +300,10 @@ impl Config {
                 path: path.clone(),
                 source,
             })?;
+            let name = path.display().to_string();
             merge(
                 &mut user_table,
-                &parse_table(&text, &path.display().to_string())?,
+                &sections::flatten(parse_table(&text, &name)?, &name)?,
             );
         }
         for arg in &user.sets {
@@ -309,7 +314,10 @@ impl Config {
         }
         merge(&mut user_table, &user.flags);
 
-        let mut table = parse_table(DEFAULTS_TOML, "defaults.toml")?;
+        let mut table = sections::flatten(
+            parse_table(DEFAULTS_TOML, "defaults.toml")?,
+            "defaults.toml",
+        )?;
         let overlays = parse_table(OVERLAYS_TOML, "overlays.toml")?;
         let task = user_table
             .get("task")
@@ -372,12 +380,16 @@ impl Config {
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
-    /// Parses a resolved configuration from TOML text; `source_name` names it in errors.
+    /// Parses a resolved configuration from TOML text, in sections or flat (as runs wrote it
+    /// before the sections); `source_name` names it in errors.
     pub fn from_toml_str(text: &str, source_name: &str) -> Result<Config, ConfigError> {
-        let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
-            source_name: source_name.to_string(),
-            message: e.to_string(),
-        })?;
+        let flat = sections::flatten(parse_table(text, source_name)?, source_name)?;
+        let config: Config = Value::Table(flat)
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::Parse {
+                source_name: source_name.to_string(),
+                message: one_line(&e.to_string()),
+            })?;
         config.validate()?;
         Ok(config)
     }
@@ -406,12 +418,15 @@ impl Config {
         Ok(config)
     }
 
-    /// The resolved configuration as TOML, `v_max` filled in.
+    /// The resolved configuration as TOML in sections, `v_max` filled in.
     pub fn to_toml(&self) -> String {
         let mut resolved = self.clone();
         resolved.v_max = Some(self.v_max());
         // Serialising a struct of plain fields cannot fail.
-        toml::to_string(&resolved).unwrap_or_default()
+        match Value::try_from(&resolved) {
+            Ok(Value::Table(flat)) => sections::to_sectioned_toml(&flat),
+            _ => String::new(),
+        }
     }
 
     /// Upper end of the value support.
@@ -575,6 +590,35 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_flat_config_of_an_earlier_run_reads_and_is_written_back_in_sections() {
+        // `trainer config --task walker_walk --set seed=7` of the trainer before the sections.
+        let flat = include_str!("../tests/fixtures/config_flat_20261224.toml");
+        let old = Config::from_toml_str(flat, "config.toml").unwrap();
+        let now = resolve(&["task=walker_walk", "seed=7"]).unwrap();
+        // It wrote v_max out (derived when not given); the rest is what resolves today.
+        assert_eq!(
+            Config {
+                v_max: None,
+                ..old.clone()
+            },
+            now
+        );
+        assert_eq!(old.v_max(), now.v_max());
+        let written = old.to_toml();
+        assert!(written.starts_with("[run]\n"), "{written}");
+        assert!(
+            written.contains("[agent]\n") && written.contains("[compute]\n"),
+            "{written}"
+        );
+        assert_eq!(Config::from_toml_str(&written, "config.toml").unwrap(), old);
+        // The same key through its section.
+        let sectioned = resolve(&["agent.lr=0.5", "replay.replay_capacity=1000"]).unwrap();
+        assert_eq!((sectioned.lr, sectioned.replay_capacity), (0.5, 1000));
+        let e = resolve(&["replay.lr=0.5"]).unwrap_err().to_string();
+        assert!(e.contains("`lr` belongs in `[agent]`"), "{e}");
+    }
 
     #[test]
     fn conv_kernels_are_kept_as_chosen_and_checked() {

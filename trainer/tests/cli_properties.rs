@@ -16,8 +16,8 @@ fn s(v: &[&str]) -> Vec<String> {
     v.iter().map(|x| x.to_string()).collect()
 }
 
-/// The numeric keys of the resolved configuration (`key = 12`, `key = 0.5`), from `trainer
-/// config`'s TOML.
+/// The numeric keys of the resolved configuration (`key = 12`, `key = 0.5`) as `section.key`,
+/// from `trainer config`'s TOML.
 fn numeric_config_keys(bin: &Path) -> Vec<String> {
     let out = std::process::Command::new(bin)
         .arg("config")
@@ -29,11 +29,20 @@ fn numeric_config_keys(bin: &Path) -> Vec<String> {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    let mut section = String::new();
     String::from_utf8_lossy(&out.stdout)
         .lines()
-        .filter_map(|l| l.split_once(" = "))
-        .filter(|(_, v)| v.trim().parse::<f64>().is_ok())
-        .map(|(k, _)| k.trim().to_string())
+        .filter_map(|l| {
+            if let Some(s) = l.trim().strip_prefix('[').and_then(|r| r.strip_suffix(']')) {
+                section = s.to_string();
+                return None;
+            }
+            let (k, v) = l.split_once(" = ")?;
+            v.trim()
+                .parse::<f64>()
+                .is_ok()
+                .then(|| format!("{section}.{}", k.trim()))
+        })
         .collect()
 }
 
@@ -206,7 +215,7 @@ fn no_value_of_any_flag_or_setting_panics_aborts_or_hangs() {
     // `train` refuses by the same check before anything starts).
     let keys = numeric_config_keys(&bin);
     assert!(
-        keys.iter().any(|k| k == "batch_size") && keys.len() >= 10,
+        keys.iter().any(|k| k == "agent.batch_size") && keys.len() >= 10,
         "numeric keys read from `trainer config`: {keys:?}"
     );
     let config = &targets[1];

@@ -72,16 +72,11 @@ pub fn load_source(
 ) -> Result<ExportSource, ExportError> {
     let path = checkpoint_path(run_dir, checkpoint)?;
     let ckpt = checkpoint::load(&path)?;
-    let config: Config =
-        toml::from_str(&ckpt.state.config_toml).map_err(|e| ExportError::Source {
+    let config = Config::from_toml_str(&ckpt.state.config_toml, "its stored configuration")
+        .map_err(|e| ExportError::Source {
             path: path.clone(),
-            reason: format!(
-                "its stored configuration does not parse ({}); was it written by another \
-                 d3rq version?",
-                e.message()
-            ),
+            reason: format!("{e}; was it written by another d3rq version?"),
         })?;
-    config.validate()?;
 
     let def = dmc::suite::get(&config.task)?;
     let env = dmc::Env::new(def, &crate::env::xml_dir())?;
