@@ -10,9 +10,15 @@
 #
 #   runtime/bench/swap_soak.sh [OUT_DIR]        # default target/swap-soak
 #
-# Environment: RATE (500), EPISODES (22), SWAPS (20), RT (0; 1: both loops with --rt --cpu on
-# the last CPU, the watcher staying at normal priority), RUNTIME (target/release/runtime, built
-# if missing), MODEL (models/cartpole_swingup_state.onnx). Nothing else should run meanwhile.
+# With SOURCE=follow the versions come from a broker instead: a redis-server on a free
+# loopback port, a stand-in learner publishing the same file as versions 1, 2, … once per
+# episode (`runtime-cli/examples/publish_versions.rs`), and `runtime run --follow` (reading the
+# version every 0.1 s); the time printed is then publish → offered.
+#
+# Environment: RATE (500), EPISODES (22), SWAPS (20), SOURCE (watch | follow), RT (0; 1: both
+# loops with --rt --cpu on the last CPU, the watcher staying at normal priority), RUNTIME
+# (target/release/runtime, built if missing), MODEL (models/cartpole_swingup_state.onnx).
+# Nothing else should run meanwhile.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 cd "$root"
@@ -42,28 +48,57 @@ row() {
 "$runtime" run --model "$watched" --hz "$rate" --episodes "$episodes" --json "${rt[@]}" \
   --trace "$out/plain.csv" >"$out/plain.json"
 
-"$runtime" run --model "$watched" --watch --hz "$rate" --episodes "$episodes" --json "${rt[@]}" \
-  --trace "$out/watch.csv" >"$out/watch.json" 2>"$out/watch.log" &
-loop=$!
-# The first episode runs on version 0; then one replacement per episode.
-sleep "$episode_s"
-: >"$out/renames.txt"
-for i in $(seq "$swaps"); do
-  cp "$model" "$out/next.onnx"
-  date +%s.%N >>"$out/renames.txt"
-  mv "$out/next.onnx" "$watched"
+if [ "${SOURCE:-watch}" = follow ]; then
+  cargo build --release -q -p runtime-cli --example publish_versions
+  port=$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+  mkdir -p "$out/redis"
+  redis-server --port "$port" --bind 127.0.0.1 --save "" --appendonly no --dir "$out/redis" >/dev/null &
+  redis=$!
+  trap 'kill "$redis" 2>/dev/null' EXIT
+  until redis-cli -p "$port" ping >/dev/null 2>&1; do sleep 0.05; done
+  url="redis://127.0.0.1:$port/0"
+  # The first version one episode after the loop starts (it starts a second after the run).
+  first=$(awk -v e="$episode_s" 'BEGIN { print e + 1 }')
+  "${CARGO_TARGET_DIR:-target}/release/examples/publish_versions" "$url" "$model" "$swaps" "$episode_s" "$first" \
+    >"$out/published.txt" &
+  publisher=$!
+  sleep 1   # the run exists before the loop looks for it
+  "$runtime" run --model "$watched" --follow "$url" --follow-every 0.1 --hz "$rate" \
+    --episodes "$episodes" --json "${rt[@]}" --trace "$out/watch.csv" >"$out/watch.json" 2>"$out/watch.log" &
+  loop=$!
+  wait "$publisher"
+  wait "$loop"
+  sed -n 's/^published [0-9]* at //p' "$out/published.txt" >"$out/renames.txt"
+  what="--follow, $swaps published versions"
+  since="publish"
+  offered='s/.*--follow: offered version [0-9]* at \([0-9.]*\).*/\1/p'
+else
+  "$runtime" run --model "$watched" --watch --hz "$rate" --episodes "$episodes" --json "${rt[@]}" \
+    --trace "$out/watch.csv" >"$out/watch.json" 2>"$out/watch.log" &
+  loop=$!
+  # The first episode runs on version 0; then one replacement per episode.
   sleep "$episode_s"
-done
-wait "$loop"
+  : >"$out/renames.txt"
+  for i in $(seq "$swaps"); do
+    cp "$model" "$out/next.onnx"
+    date +%s.%N >>"$out/renames.txt"
+    mv "$out/next.onnx" "$watched"
+    sleep "$episode_s"
+  done
+  wait "$loop"
+  what="--watch, $swaps replacements"
+  since="rename"
+  offered='s/.*offered as version [0-9]* at \([0-9.]*\).*/\1/p'
+fi
 
 echo "| loop at $rate Hz${rt:+ (--rt)} | ticks | misses | tick p50 µs | p99 µs | p99.9 µs | max µs | jitter p99 µs | p99.9 µs | versions taken |"
 echo "|---|---|---|---|---|---|---|---|---|---|"
 row "plain" "$out/plain.json"
-row "--watch, $swaps replacements" "$out/watch.json"
-# Rename → offered: the watcher prints the wall time of each offer.
-paste "$out/renames.txt" <(sed -n 's/.*offered as version [0-9]* at \([0-9.]*\).*/\1/p' "$out/watch.log") |
-  awk 'NF == 2 { d = ($2 - $1) * 1000; s += d; if (d > m) m = d; n++ }
-       END { if (n) printf "rename → offered: %d versions, mean %.1f ms, max %.1f ms (poll every 100 ms)\n", n, s / n, m }'
+row "$what" "$out/watch.json"
+# Rename (or publish) → offered: the watcher prints the wall time of each offer.
+paste "$out/renames.txt" <(sed -n "$offered" "$out/watch.log") |
+  awk -v since="$since" 'NF == 2 { d = ($2 - $1) * 1000; s += d; if (d > m) m = d; n++ }
+       END { if (n) printf "%s → offered: %d versions, mean %.1f ms, max %.1f ms (polled every 100 ms)\n", since, n, s / n, m }'
 grep -o 'loaded and checked in [0-9.]* ms' "$out/watch.log" |
   awk '{ s += $5; if ($5 > m) m = $5; n++ } END { if (n) printf "load + contract check + first action: mean %.1f ms, max %.1f ms\n", s / n, m }'
 echo "reports, traces and the watcher's log in $out"
