@@ -52,6 +52,20 @@ fn learner(url: &str) -> LearnerBroker {
     LearnerBroker::open(url, shape, description, None).expect("the learner's side opens")
 }
 
+/// `runtime run` of `model` following `url` (reading the version every 0.1 s), with `extra`
+/// flags: 125 ticks per episode (action repeat 8) at 40 Hz, ≈ 9.4 s for three episodes.
+fn following_loop(model: &std::path::Path, url: &str, extra: &[&str]) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_runtime"))
+        .args(["run", "--model", model.to_str().unwrap()])
+        .args(["--follow", url, "--follow-every", "0.1"])
+        .args(["--hz", "40", "--episodes", "3", "--json"])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
 /// The trace's version column.
 fn trace_versions(path: &std::path::Path) -> Vec<u64> {
     std::fs::read_to_string(path)
@@ -69,16 +83,7 @@ fn published_versions_are_taken_between_two_ticks_and_a_mismatched_one_is_not() 
     let dir = scratch("run-follow");
     let model = write(&dir, "policy.onnx", &version(5, 0.5));
     let trace = dir.join("trace.csv");
-    // 125 ticks per episode (action repeat 8) at 40 Hz: ≈ 9.4 s for three episodes.
-    let child = Command::new(env!("CARGO_BIN_EXE_runtime"))
-        .args(["run", "--model", model.to_str().unwrap()])
-        .args(["--follow", &server.url(), "--follow-every", "0.1"])
-        .args(["--hz", "40", "--episodes", "3", "--json"])
-        .args(["--trace", trace.to_str().unwrap()])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = following_loop(&model, &server.url(), &["--trace", trace.to_str().unwrap()]);
     std::thread::sleep(Duration::from_secs(2));
     broker
         .publish_policy(250, &version(5, -0.5).encode_to_vec())
@@ -122,14 +127,7 @@ fn a_broker_restarted_mid_run_is_followed_again() {
     let mut broker = learner(&server.url());
     let dir = scratch("run-follow-restart");
     let model = write(&dir, "policy.onnx", &version(5, 0.5));
-    let child = Command::new(env!("CARGO_BIN_EXE_runtime"))
-        .args(["run", "--model", model.to_str().unwrap()])
-        .args(["--follow", &server.url(), "--follow-every", "0.1"])
-        .args(["--hz", "40", "--episodes", "3", "--json"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = following_loop(&model, &server.url(), &[]);
     std::thread::sleep(Duration::from_secs(2));
     broker
         .publish_policy(250, &version(5, -0.5).encode_to_vec())

@@ -411,20 +411,29 @@ fn native_encoder_gradients_equal_autograds() {
     let reference = drqv2_encoder(&native, &obs, |i, y| y * &masks[i]);
     let d = max_abs(&(&h - &reference)) / max_abs(&reference);
     assert!(d < 1e-5, "h: relative difference {d}");
-    let dh = Tensor::randn(h.size(), (Kind::Float, Device::Cpu));
-    let named = sorted_params(&native.encoder_vs);
+    assert_native_gradients(&native, &tape, &reference, &native, 1e-4);
+}
+
+/// The gradients `native` computes from `tape` for a random gradient of its output, against
+/// autograd's through `reference` (an encoder output of `weights`' encoder): each f32 and
+/// within `tolerance` of autograd's, relative to its largest element.
+fn assert_native_gradients(
+    native: &Policy,
+    tape: &crate::nets::EncoderTape,
+    reference: &Tensor,
+    weights: &Policy,
+    tolerance: f64,
+) {
+    let dh = Tensor::randn(reference.size(), (Kind::Float, Device::Cpu));
+    let named = sorted_params(&weights.encoder_vs);
     let params: Vec<&Tensor> = named.iter().map(|(_, t)| t).collect();
-    let want = Tensor::run_backward(
-        &[(&reference * &dh).sum(Kind::Float)],
-        &params,
-        false,
-        false,
-    );
+    let want = Tensor::run_backward(&[(reference * &dh).sum(Kind::Float)], &params, false, false);
     let names = named.iter().map(|(n, _)| n.as_str());
-    let got = native.encoder_grads(&tape, &dh, names).unwrap();
+    let got = native.encoder_grads(tape, &dh, names).unwrap();
     for (((name, _), g), w) in named.iter().zip(&got).zip(&want) {
+        assert_eq!(g.kind(), Kind::Float, "{name}");
         let d = max_abs(&(g - w)) / max_abs(w);
-        assert!(d < 1e-4, "{name}: relative difference {d}");
+        assert!(d < tolerance, "{name}: relative difference {d}");
     }
 }
 
@@ -459,24 +468,9 @@ fn native_bf16_encoder_gradients_equal_libtorchs_bf16_autograd() {
     assert!(none.is_none());
     // The same libtorch forwards, with and without autograd.
     assert!(h.equal(&reference.detach()), "h differs");
-    let dh = Tensor::randn(h.size(), (Kind::Float, Device::Cpu));
-    let named = sorted_params(&torch.encoder_vs);
-    let params: Vec<&Tensor> = named.iter().map(|(_, t)| t).collect();
-    let want = Tensor::run_backward(
-        &[(&reference * &dh).sum(Kind::Float)],
-        &params,
-        false,
-        false,
-    );
-    let names = named.iter().map(|(n, _)| n.as_str());
-    let got = native.encoder_grads(&tape, &dh, names).unwrap();
     // libtorch rounds each weight gradient to bf16 (2⁻⁹ relative); the native kernels keep
     // their f32 sums: beyond that rounding the two must agree.
-    for (((name, _), g), w) in named.iter().zip(&got).zip(&want) {
-        assert_eq!(g.kind(), Kind::Float, "{name}");
-        let d = max_abs(&(g - w)) / max_abs(w);
-        assert!(d < 1e-2, "{name}: relative difference {d}");
-    }
+    assert_native_gradients(&native, &tape, &reference, &torch, 1e-2);
 }
 
 #[test]

@@ -12,8 +12,8 @@ use tch::{Device, Kind, Tensor};
 #[cfg(target_arch = "x86_64")]
 use super::avx512bf16;
 use super::{
-    batch_of, channels_last_to_planar, data, gate_to_channels_last, over_images, relu_grad_shape,
-    threads, ConvShape, NativeConvError,
+    channels_last_to_planar, data, gate_to_channels_last, over_images, relu_grad_shape, threads,
+    weight_grad_batch, ConvShape, NativeConvError,
 };
 
 /// Whether this CPU runs the bf16 kernels (AVX-512F and AVX512-BF16).
@@ -61,15 +61,7 @@ pub fn weight_grad(
     if !available() {
         return Err(NativeConvError::Unsupported);
     }
-    let batch = batch_of(s, x)?;
-    if dy.size() != [batch as i64, s.out_h as i64, s.out_w as i64, s.cout as i64]
-        || !s.cout.is_multiple_of(16)
-    {
-        return Err(NativeConvError::Shape(format!(
-            "output gradient {:?} for {s:?}",
-            dy.size()
-        )));
-    }
+    let batch = weight_grad_batch(s, x, dy)?;
     let (input, grad) = (bits(x)?, bits(dy)?);
     #[cfg(target_arch = "x86_64")]
     {

@@ -330,15 +330,7 @@ pub fn weight_grad(
     if !available() {
         return Err(NativeConvError::Unsupported);
     }
-    let batch = batch_of(s, x)?;
-    if dy.size() != [batch as i64, s.out_h as i64, s.out_w as i64, s.cout as i64]
-        || !s.cout.is_multiple_of(16)
-    {
-        return Err(NativeConvError::Shape(format!(
-            "output gradient {:?} for {s:?}",
-            dy.size()
-        )));
-    }
+    let batch = weight_grad_batch(s, x, dy)?;
     let (input, grad) = (data(x)?, data(dy)?);
     let taps = s.padded_tap_offsets();
     let parts = over_images(batch, threads(), |first, n| {
@@ -592,6 +584,21 @@ pub fn input_grad(
         }
     });
     Ok(out)
+}
+
+/// The batch of a weight gradient's input `x` and output gradient `dy`, checked against `s`
+/// (and its output channels a multiple of 16, as the kernels take them).
+fn weight_grad_batch(s: &ConvShape, x: &Tensor, dy: &Tensor) -> Result<usize, NativeConvError> {
+    let batch = batch_of(s, x)?;
+    if dy.size() != [batch as i64, s.out_h as i64, s.out_w as i64, s.cout as i64]
+        || !s.cout.is_multiple_of(16)
+    {
+        return Err(NativeConvError::Shape(format!(
+            "output gradient {:?} for {s:?}",
+            dy.size()
+        )));
+    }
+    Ok(batch)
 }
 
 fn batch_of(s: &ConvShape, x: &Tensor) -> Result<usize, NativeConvError> {
