@@ -460,6 +460,17 @@ pub fn run(
                 }
             }
             if steps >= train_steps {
+                // The run's last steps get their updates too, as in DrQ-v2's loop: once all of
+                // them are counted the actors finish their episodes without waiting (a dead
+                // actor's stale report can count some early), and those episodes would
+                // otherwise end the run unlearned (the broker fault test saw 2611 of 3500).
+                while gate.turn(train_steps, 0, || 0).update {
+                    if stop.is_requested() {
+                        return Ok(true);
+                    }
+                    s.update(&prefetcher)?;
+                    gate.updated();
+                }
                 break;
             }
             let in_flight = remote.as_ref().map_or(local.in_flight(), |r| r.in_flight());
