@@ -210,8 +210,10 @@ fn sigterm_during_an_export_check_removes_its_temporary_and_memory_stays_flat() 
     wait_for("temporary export file", Duration::from_secs(60), || {
         !temporaries(&out_dir).is_empty()
     });
-    // A million observations at once took 12.8 GB; in chunks the check stays small.
-    std::thread::sleep(Duration::from_secs(2));
+    // A million observations at once took 12.8 GB; in chunks the check stays small. The
+    // signal must come well before the check ends: it takes ≈ 1.4 s on a quiet 2-core Zen 5
+    // (a 2 s wait here let it finish first).
+    std::thread::sleep(Duration::from_millis(300));
     let peak_kb = peak_rss_kb(child.id());
     sigterm(&child);
     let status = wait_exit(&mut child, Duration::from_secs(20));
