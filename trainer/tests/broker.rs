@@ -480,12 +480,16 @@ fn a_learner_and_remote_actors_survive_a_killed_actor_and_a_broker_restart() {
         );
     }
     // ...and never far behind: it updates while the episodes are acted, the actors held to
-    // the ratio within their episodes. The ratio starts once the replay holds the seed steps:
-    // actors start episodes only below them, and an episode started just below runs to its
-    // end, so as late as step 2000 (one episode per actor).
+    // the ratio within their episodes, and the run's last steps get their updates before it
+    // stops. The ratio starts once the replay holds the seed steps, counted with the steps in
+    // progress: actors start episodes only below them, and an episode started just below runs
+    // to its end (one per actor: 1500 steps), and the actor killed in its seed-phase episode
+    // counted up to 500 steps it never sent, so as late as step 2500 of 8000: at least 2751
+    // updates (2611 and 2867 were seen before the last steps' updates and with them, under
+    // the suite's load).
     let updates = ckpt.counters.updates;
     assert!(
-        (2900..=3501).contains(&updates),
+        (2751..=3501).contains(&updates),
         "{updates} updates for 8000 steps"
     );
     let evals = read_csv(&dir.join("eval.csv")).1;
